@@ -1,0 +1,66 @@
+"""The one console entry, ``grammargrasp``: subcommands by pipeline stage.
+
+Each subcommand lives in ``grammargrasp.commands.<name>`` as ``register(subparsers)``, which adds its
+parser and sets ``func`` to a thin wrapper over a plain library function. Errors that mean bad input
+(:class:`~grammargrasp.errors.InputError`) print one line on stderr and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from .errors import InputError
+
+# Order is the order of ``grammargrasp --help``; each module defines register(subparsers).
+COMMAND_MODULES = [
+    "data",
+    "show",
+    "bench",
+    "demo",
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # usage errors: one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="grammargrasp",
+        description=(
+            "Grammarization-based grasping: voxelized CAD targets and fingertip designs, three "
+            "autoencoders fused into one latent space, and a PoWER agent that explores it, with every "
+            "grasp executed in MuJoCo. Run the stages in the order the README gives."
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"grammargrasp.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"grammargrasp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"grammargrasp {args.command}: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

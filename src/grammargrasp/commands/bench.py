@@ -1,0 +1,68 @@
+"""``grammargrasp bench data|sim|train|explore``: speed benchmarks that write JSON.
+
+Benchmarks measure; tests never time anything. Each benchmark prints a short table and writes its
+figures with flat, unit-named keys to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+from ..atomic import atomic_output
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="speed benchmarks (JSON)", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    bsub = p.add_subparsers(dest="bench_command", metavar="STAGE", required=True)
+    d = bsub.add_parser("data", help="target generation samples/s at 16^3 and 32^3 on 1 and 2 workers",
+                        description="Time `data targets` at 16^3 and 32^3 with 1 and 2 worker processes and "
+                        "project the paper-size dataset (140,000 samples).")
+    d.add_argument("--count", type=int, default=4800, help="samples per 16^3 run (default 4800; 32^3 uses half)")
+    d.add_argument("--out", type=Path, default=Path("bench_data.json"), help="JSON output")
+    d.set_defaults(func=_bench_data)
+    for name in ("bench_sim", "bench_train", "bench_explore"):
+        try:
+            module = __import__(f"grammargrasp.commands.{name}", fromlist=["register_bench"])
+        except ImportError:
+            continue
+        module.register_bench(bsub)
+
+
+def machine() -> dict:
+    return {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version()}
+
+
+def write_json(path: Path, result: dict) -> None:
+    with atomic_output(path) as tmp:
+        tmp.write_text(json.dumps(result, indent=2))
+
+
+def _bench_data(args: argparse.Namespace) -> int:
+    from ..targets import TargetConfig, generate_targets
+
+    result = {**machine(), "command": f"grammargrasp bench data --count {args.count}"}
+    with tempfile.TemporaryDirectory() as tmp:
+        for grid in (16, 32):
+            count = args.count if grid == 16 else args.count // 2
+            parts = max(24, round(count * 24 / 140))
+            config = TargetConfig(parts=parts, samples=count, grid=grid)
+            for workers in (1, 2):
+                out = Path(tmp) / f"t{grid}_{workers}.h5"
+                t0 = time.perf_counter()
+                generate_targets(out, config, seed=0, workers=workers, progress=False)
+                rate = count / (time.perf_counter() - t0)
+                result[f"samples_per_s_{grid}_w{workers}"] = round(rate, 1)
+                print(f"grid {grid}^3, {workers} worker(s): {rate:8.1f} samples/s")
+    result["paper_size_minutes_16_w2"] = round(140_000 / result["samples_per_s_16_w2"] / 60, 2)
+    result["speedup_16_w2"] = round(result["samples_per_s_16_w2"] / result["samples_per_s_16_w1"], 2)
+    print(f"paper size (140,000 samples at 16^3) on 2 workers: {result['paper_size_minutes_16_w2']} min")
+    write_json(args.out, result)
+    print(f"wrote {args.out}")
+    return 0

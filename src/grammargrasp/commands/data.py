@@ -1,0 +1,123 @@
+"""``grammargrasp data targets|fingertips|import-mesh``: make the datasets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from ..atomic import atomic_output
+from ..errors import InputError
+
+PAPER_PARTS, PAPER_SAMPLES = 24_000, 140_000
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("data", help="make the target and fingertip datasets, import your own part",
+                       description="Make the HDF5 datasets the autoencoders train on (docs/formats.md).")
+    dsub = p.add_subparsers(dest="data_command", metavar="DATASET", required=True)
+
+    t = dsub.add_parser(
+        "targets", help="FeatureNet machined parts, augmented, voxelized (AE1's data)",
+        description="Generate FeatureNet parts (24 machining-feature classes on a cube stock), augment each "
+        "by random rotation, scale and shift inside the grid, and write voxels, the physical vector "
+        "[mass, com, I1..I3, mu] and an environment vector per sample. Parallel, resumable after a kill "
+        "(rerun the same command), deterministic for a seed.")
+    t.add_argument("--count", type=int, default=PAPER_SAMPLES, help="augmented samples (default: %(default)s, "
+                   "the paper's size)")
+    t.add_argument("--parts", type=int, default=None, help="distinct parts (default: count x 24/140, i.e. "
+                   "24,000 for the paper's 140,000 samples)")
+    t.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="cells per side (default 16)")
+    t.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
+    t.add_argument("--supersample", type=int, default=0, help="also store the occupied fraction per cell, "
+                   "from S^3 sub-samples (default 0: off)")
+    t.add_argument("--classes", default=None, help="comma-separated feature classes (default: all 24)")
+    t.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    t.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    t.add_argument("--out", type=Path, default=Path("targets.h5"), help="output HDF5 (default targets.h5)")
+    t.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    t.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
+    t.set_defaults(func=_targets)
+
+    m = dsub.add_parser(
+        "import-mesh", help="turn your CAD part (STL/OBJ/PLY) into a target sample",
+        description="Read a closed mesh, convert units, centre it in the target grid, voxelize it exactly and "
+        "compute its mass properties. Writes a one-sample dataset (--out), appends it to an existing "
+        "dataset (--append), and/or writes a binvox file (--binvox).")
+    m.add_argument("mesh", type=Path, help="PART.stl / .obj / .ply")
+    m.add_argument("--units", choices=("m", "cm", "mm"), default=None,
+                   help="units of the file (guessed from its size, with a warning, if omitted)")
+    m.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="cells per side (default 16)")
+    m.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
+    m.add_argument("--density", type=float, default=1240.0, help="kg/m^3 (default 1240, PLA)")
+    m.add_argument("--friction", type=float, default=0.4, help="surface friction coefficient (default 0.4)")
+    m.add_argument("--out", type=Path, default=None, help="write a one-sample target dataset here")
+    m.add_argument("--append", type=Path, default=None, help="append the sample to this target dataset")
+    m.add_argument("--binvox", type=Path, default=None, help="write the voxels as binvox")
+    m.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    m.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
+    m.set_defaults(func=_import_mesh)
+
+    try:
+        from .data_fingertips import register_fingertips
+    except ImportError:  # the fingertip stage is optional until installed
+        return
+    register_fingertips(dsub)
+
+
+def _write_json(path: Path | None, summary: dict) -> None:
+    if path is not None:
+        with atomic_output(path) as tmp:
+            tmp.write_text(json.dumps(summary, indent=2))
+
+
+def _targets(args: argparse.Namespace) -> int:
+    import time
+
+    from ..targets import CLASS_NAMES, TargetConfig, generate_targets
+
+    if args.count <= 0:
+        raise InputError(f"--count must be positive, got {args.count}")
+    parts = args.parts if args.parts is not None else max(1, round(args.count * PAPER_PARTS / PAPER_SAMPLES))
+    classes = tuple(c.strip() for c in args.classes.split(",")) if args.classes else tuple(CLASS_NAMES)
+    config = TargetConfig(parts=parts, samples=args.count, grid=args.grid, extent=args.extent,
+                          supersample=args.supersample, classes=classes)
+    t0 = time.perf_counter()
+    out = generate_targets(args.out, config, args.seed, workers=args.workers, overwrite=args.overwrite)
+    dt = time.perf_counter() - t0
+    summary = {"out": str(out), "parts": parts, "samples": args.count, "grid": args.grid,
+               "seconds": round(dt, 2), "samples_per_s": round(args.count / dt, 1),
+               "bytes": out.stat().st_size}
+    print(f"wrote {out}: {args.count} samples of {parts} parts at {args.grid}^3 in {dt:.1f} s "
+          f"({summary['samples_per_s']} samples/s, {summary['bytes'] / 1e6:.1f} MB)")
+    _write_json(args.json, summary)
+    return 0
+
+
+def _import_mesh(args: argparse.Namespace) -> int:
+    from ..io import write_binvox
+    from ..userparts import append_imported, import_mesh, write_imported
+
+    if args.out is None and args.append is None and args.binvox is None:
+        raise InputError("say where the sample goes: --out NEW.h5, --append DATASET.h5 and/or --binvox F.binvox")
+    part = import_mesh(args.mesh, args.units, args.grid, args.extent, args.density, args.friction)
+    size = " x ".join(f"{s * 1000:.1f}" for s in part.size)
+    mass, com, moments = part.physical[0], part.physical[1:4], part.physical[4:7]
+    print(f"{args.mesh}: {size} mm, mass {mass * 1000:.1f} g, {int(part.voxels.sum())} of "
+          f"{args.grid ** 3} voxels occupied, principal moments {', '.join(f'{m:.3e}' for m in moments)} kg m^2")
+    summary = {"mesh": str(args.mesh), "size_mm": [round(s * 1000, 3) for s in part.size],
+               "mass_kg": float(mass), "com_m": [float(c) for c in com],
+               "principal_moments_kgm2": [float(m) for m in moments], "voxels_occupied": int(part.voxels.sum())}
+    if args.binvox is not None:
+        write_binvox(args.binvox, part.voxels, (-args.extent / 2,) * 3, args.extent)
+        print(f"wrote {args.binvox}")
+    if args.out is not None:
+        write_imported(args.out, part, args.grid, args.extent, args.overwrite, source=str(args.mesh))
+        print(f"wrote {args.out}")
+    if args.append is not None:
+        index = append_imported(args.append, part)
+        summary["appended_index"] = index
+        print(f"appended to {args.append} as sample {index} (use {args.append}:{index})")
+    _write_json(args.json, summary)
+    return 0

@@ -1,0 +1,229 @@
+"""Chunked, parallel, resumable HDF5 dataset generation, and reading datasets back.
+
+A dataset is made of ``n_units`` units (a target part, a fingertip design) that each own a child
+seed ``SeedSequence(seed, spawn_key=(unit,))``, so the result does not depend on the number of
+workers or on where a run was interrupted. Units are computed in chunks by worker processes; each
+finished chunk is saved atomically as ``OUT.partial/chunk_NNNNNN.npz``. When every chunk exists they
+are assembled in order into ``OUT.tmp`` and renamed to ``OUT``; a killed run resumes from the chunks
+on disk and the partial folder is removed at the end. See docs/formats.md.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import subprocess
+from collections.abc import Callable, Mapping
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import h5py
+import numpy as np
+from tqdm import tqdm
+
+from . import __version__
+from .atomic import atomic_output
+from .errors import InputError
+
+FORMAT_VERSION = 1
+log = logging.getLogger(__name__)
+
+ChunkFn = Callable[[dict, int, int, int], dict[str, np.ndarray]]
+
+
+def unit_rng(seed: int, unit: int) -> np.random.Generator:
+    """The generator of one unit: the ``unit``-th child of ``SeedSequence(seed)``."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(unit,)))
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of the package and of the libraries whose behaviour shapes the data."""
+    from importlib.metadata import version
+
+    out = {"grammargrasp": __version__, "numpy": np.__version__, "h5py": h5py.__version__}
+    for name in ("manifold3d", "trimesh", "mujoco", "torch"):
+        try:
+            out[name] = version(name)
+        except Exception:  # noqa: BLE001  (an optional library that is absent)
+            out[name] = "absent"
+    return out
+
+
+def git_revision() -> str:
+    """The git commit of the source tree, or ``"unknown"`` outside a checkout."""
+    try:
+        here = Path(__file__).resolve().parent
+        rev = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        return rev.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _chunk_path(partial: Path, index: int) -> Path:
+    return partial / f"chunk_{index:06d}.npz"
+
+
+def _save_chunk(partial: Path, index: int, arrays: Mapping[str, np.ndarray]) -> None:
+    tmp = partial / f".chunk_{index:06d}.tmp.npz"
+    np.savez(tmp, **{k.replace("/", "__"): v for k, v in arrays.items()})
+    os.replace(tmp, _chunk_path(partial, index))
+
+
+def _load_chunk(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k.replace("__", "/"): z[k] for k in z.files}
+
+
+def _run_chunk(args: tuple) -> tuple[int, dict[str, np.ndarray]]:
+    fn, config, index, start, stop, seed = args
+    return index, fn(config, start, stop, seed)
+
+
+def generate(
+    out: Path,
+    kind: str,
+    config: dict,
+    n_units: int,
+    chunk_fn: ChunkFn,
+    seed: int,
+    chunk_size: int = 64,
+    workers: int = 1,
+    overwrite: bool = False,
+    attrs: Mapping[str, object] | None = None,
+    progress: bool = True,
+) -> Path:
+    """Generate a dataset of ``n_units`` units into the HDF5 file ``out`` and return its path.
+
+    ``chunk_fn(config, start, stop, seed)`` computes units ``start..stop-1`` and returns arrays keyed
+    by HDF5 path (``"parts/class_id"``, ``"samples/voxels"``...); arrays of one key concatenate along
+    axis 0 across chunks. ``config`` must be JSON-serialisable and fully determine the content.
+    """
+    out = Path(out)
+    if n_units <= 0:
+        raise InputError(f"count must be positive, got {n_units}")
+    if workers <= 0:
+        raise InputError(f"--workers must be positive, got {workers}")
+    if out.exists() and not overwrite:
+        raise InputError(f"{out} already exists: pass --overwrite to replace it, or choose another --out")
+    if not out.parent.exists():
+        raise InputError(f"output folder {out.parent} does not exist: create it first")
+    partial = out.with_name(out.name + ".partial")
+    manifest = {"kind": kind, "config": config, "seed": seed, "n_units": n_units, "chunk_size": chunk_size}
+    manifest_path = partial / "manifest.json"
+    if partial.exists():
+        try:
+            previous = json.loads(manifest_path.read_text())
+        except (OSError, ValueError):
+            previous = None
+        if previous != json.loads(json.dumps(manifest)):
+            raise InputError(
+                f"{partial} holds an interrupted run with other settings: rerun with the same settings to "
+                f"resume, or delete {partial} to start over"
+            )
+        log.info("resuming from %s", partial)
+    else:
+        partial.mkdir()
+        tmp = manifest_path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(manifest, indent=1))
+        os.replace(tmp, manifest_path)
+
+    spans = [(i, s, min(s + chunk_size, n_units)) for i, s in enumerate(range(0, n_units, chunk_size))]
+    todo = [(chunk_fn, config, i, a, b, seed) for i, a, b in spans if not _chunk_path(partial, i).exists()]
+    done_units = n_units - sum(b - a for _, _, _, a, b, _ in todo)
+    bar = tqdm(total=n_units, initial=done_units, unit=kind[:-1] if kind.endswith("s") else kind,
+               desc=f"{kind} -> {out.name}", disable=not progress, dynamic_ncols=True)
+    try:
+        if workers == 1:
+            for job in todo:
+                index, arrays = _run_chunk(job)
+                _save_chunk(partial, index, arrays)
+                bar.update(job[4] - job[3])
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                sizes = {job[2]: job[4] - job[3] for job in todo}
+                for index, arrays in pool.map(_run_chunk, todo, chunksize=1):
+                    _save_chunk(partial, index, arrays)
+                    bar.update(sizes[index])
+    finally:
+        bar.close()
+    _assemble(out, partial, [i for i, _, _ in spans], kind, config, seed, attrs or {}, overwrite)
+    shutil.rmtree(partial)
+    return out
+
+
+def _assemble(out: Path, partial: Path, indices: list[int], kind: str, config: dict, seed: int,
+              attrs: Mapping[str, object], overwrite: bool) -> None:
+    """Concatenate the chunk files, in order, into one HDF5 file written under a temporary name."""
+    first = _load_chunk(_chunk_path(partial, indices[0]))
+    keys = sorted(first)
+    totals = dict.fromkeys(keys, 0)
+    for i in indices:
+        with np.load(_chunk_path(partial, i), allow_pickle=False) as z:
+            for k in keys:
+                totals[k] += z[k.replace("/", "__")].shape[0]
+    with atomic_output(out) as tmp, h5py.File(tmp, "w", track_order=False) as f:
+        write_attrs(f, kind, config, seed, attrs)
+        dsets = {}
+        for k in keys:
+            a = first[k]
+            dsets[k] = create_dataset(f, k, (totals[k], *a.shape[1:]), a.dtype)
+        offset = dict.fromkeys(keys, 0)
+        for i in indices:
+            arrays = first if i == indices[0] else _load_chunk(_chunk_path(partial, i))
+            for k in keys:
+                a = arrays[k]
+                dsets[k][offset[k] : offset[k] + len(a)] = a
+                offset[k] += len(a)
+
+
+def write_attrs(f: h5py.File, kind: str, config: dict, seed: int, attrs: Mapping[str, object]) -> None:
+    """The self-describing file attributes every dataset carries (docs/formats.md)."""
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["kind"] = kind
+    f.attrs["config"] = json.dumps(config, sort_keys=True)
+    f.attrs["seed"] = seed
+    f.attrs["versions"] = json.dumps(library_versions(), sort_keys=True)
+    f.attrs["git_revision"] = git_revision()
+    for k, v in attrs.items():
+        f.attrs[k] = json.dumps(v) if isinstance(v, list | dict) else v
+
+
+def create_dataset(f: h5py.File, key: str, shape: tuple, dtype, resizable: bool = False) -> h5py.Dataset:
+    """A gzip-compressed, chunked dataset with no timestamps (same content -> same bytes)."""
+    row = int(np.prod(shape[1:])) if len(shape) > 1 else 1
+    rows = max(1, min(shape[0] or 1, (1 << 18) // max(row, 1)))
+    return f.create_dataset(
+        key, shape=shape, dtype=dtype, chunks=(rows, *shape[1:]), compression="gzip",
+        compression_opts=4, shuffle=True, track_times=False,
+        maxshape=(None, *shape[1:]) if resizable else None,
+    )
+
+
+def open_dataset(path: str | Path, kind: str, required: tuple[str, ...] = ()) -> h5py.File:
+    """Open a dataset for reading, checking it is ours, of the right kind, version and fields."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"dataset {path} does not exist: make it with `grammargrasp data {kind}`")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(f"{path} is not a readable HDF5 file ({exc.__class__.__name__}): it may be "
+                         "truncated or of another format; regenerate it") from None
+    got_kind = f.attrs.get("kind")
+    if got_kind != kind or "format_version" not in f.attrs:
+        f.close()
+        raise InputError(f"{path} is not a grammargrasp {kind} dataset (kind={got_kind!r}): "
+                         f"make one with `grammargrasp data {kind}`")
+    if int(f.attrs["format_version"]) != FORMAT_VERSION:
+        f.close()
+        raise InputError(f"{path} has format version {f.attrs['format_version']}, this version reads "
+                         f"{FORMAT_VERSION}: regenerate it")
+    missing = [k for k in required if k not in f]
+    if missing:
+        f.close()
+        raise InputError(f"{path} lacks the fields {', '.join(missing)}: regenerate it with this version")
+    return f

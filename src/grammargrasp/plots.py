@@ -1,0 +1,88 @@
+"""Pictures people look at: voxels beside exact meshes, galleries of classes (matplotlib, Agg)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+
+from .atomic import atomic_output  # noqa: E402
+from .voxels import Mesh  # noqa: E402
+
+
+def draw_voxels(ax, voxels: np.ndarray, extent: float, color: str = "#4a90d9") -> None:
+    """Occupied cells as cubes in the grid's metric frame (mm)."""
+    n = voxels.shape[0]
+    edges = (np.arange(n + 1) * extent / n - extent / 2) * 1000
+    x, y, z = np.meshgrid(edges, edges, edges, indexing="ij")
+    ax.voxels(x, y, z, voxels.astype(bool), facecolors=color, edgecolors="#1f3b5a", linewidth=0.2)
+    _frame(ax, extent)
+
+
+def draw_mesh(ax, mesh: Mesh, extent: float, color: str = "#d98c4a") -> None:
+    """The exact triangle mesh (mm), flat-shaded by facet normal."""
+    tri = mesh.vertices[mesh.faces] * 1000
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12
+    shade = 0.45 + 0.55 * np.clip(normals @ np.array([0.3, -0.5, 0.8]) / 1.0, 0, 1)
+    base = np.array(matplotlib.colors.to_rgb(color))
+    coll = Poly3DCollection(tri, facecolors=np.clip(shade[:, None] * base, 0, 1), edgecolors="none")
+    ax.add_collection3d(coll)
+    _frame(ax, extent)
+
+
+def _frame(ax, extent: float) -> None:
+    h = extent / 2 * 1000
+    ax.set_xlim(-h, h)
+    ax.set_ylim(-h, h)
+    ax.set_zlim(-h, h)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x mm", fontsize=6)
+    ax.set_ylabel("y mm", fontsize=6)
+    ax.set_zlabel("z mm", fontsize=6)
+    ax.tick_params(labelsize=5)
+
+
+def save(fig, out: str | Path) -> Path:
+    out = Path(out)
+    try:
+        with atomic_output(out) as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+    return out
+
+
+def samples_figure(items: Sequence[tuple[str, np.ndarray, Mesh]], extent: float, out: str | Path) -> Path:
+    """One row per item: its voxels beside its exact mesh."""
+    fig = plt.figure(figsize=(6.4, 3.0 * len(items)))
+    for r, (title, vox, mesh) in enumerate(items):
+        a = fig.add_subplot(len(items), 2, 2 * r + 1, projection="3d")
+        draw_voxels(a, vox, extent)
+        a.set_title(f"{title}: voxels {vox.shape[0]}^3", fontsize=8)
+        b = fig.add_subplot(len(items), 2, 2 * r + 2, projection="3d")
+        draw_mesh(b, mesh, extent)
+        b.set_title(f"{title}: exact mesh", fontsize=8)
+    return save(fig, out)
+
+
+def gallery_figure(items: Sequence[tuple[str, np.ndarray | None, Mesh | None]], extent: float,
+                   out: str | Path, cols: int = 6, voxels: bool = True) -> Path:
+    """A grid of small pictures, one per item (a class, a family), voxels or mesh."""
+    rows = int(np.ceil(len(items) / cols))
+    fig = plt.figure(figsize=(2.2 * cols, 2.3 * rows))
+    for i, (title, vox, mesh) in enumerate(items):
+        ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
+        if voxels and vox is not None:
+            draw_voxels(ax, vox, extent)
+        elif mesh is not None:
+            draw_mesh(ax, mesh, extent)
+        ax.set_title(title.replace("_", " "), fontsize=7)
+        ax.set_axis_off()
+    return save(fig, out)

@@ -1,0 +1,134 @@
+"""A user's CAD part as a target sample: voxels and physical vector, standalone or appended.
+
+The mesh is centred on the target grid by its bounding box (no rotation), voxelized exactly by ray
+parity, and its mass properties come from the mesh itself at the given density.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .atomic import atomic_output
+from .dataset import create_dataset, open_dataset, write_attrs
+from .errors import InputError
+from .io import load_mesh
+from .targets import PLA_DENSITY, TargetConfig, dataset_attrs
+from .voxels import Mesh, mass_properties, voxelize_mesh
+
+DEFAULT_ENVIRONMENT = (50.0, 20.0, 0.0)  # RH %, degC, W/m^2: an indoor lab
+
+
+@dataclass(frozen=True)
+class ImportedPart:
+    """A user's part in the target frame: its mesh, voxels and vectors."""
+
+    mesh: Mesh
+    voxels: np.ndarray  # (n, n, n) uint8
+    physical: np.ndarray  # (8,)
+    environment: np.ndarray  # (3,)
+    shift: np.ndarray  # applied to centre the part, m
+    extent: float  # side of the grid it was voxelized in, m
+
+    @property
+    def size(self) -> np.ndarray:
+        return self.mesh.bounds[1] - self.mesh.bounds[0]
+
+
+def import_mesh(path: str | Path, units: str | None, grid: int = 16, extent: float = 0.12,
+                density: float = PLA_DENSITY, friction: float = 0.4,
+                environment: tuple[float, float, float] = DEFAULT_ENVIRONMENT) -> ImportedPart:
+    """Load, centre, check and voxelize a user's mesh; refuse a part that does not fit the grid."""
+    TargetConfig(parts=1, samples=1, grid=grid, extent=extent, density=density)  # validates
+    if not 0 < friction < 5:
+        raise InputError(f"friction must be in (0, 5), got {friction}")
+    mesh = load_mesh(path, units)
+    lo, hi = mesh.bounds
+    shift = -(lo + hi) / 2
+    centred = Mesh(mesh.vertices + shift, mesh.faces)
+    size = hi - lo
+    if np.any(size > extent):
+        dims = " x ".join(f"{s * 1000:.1f}" for s in size)
+        raise InputError(f"{path} is {dims} mm, larger than the {extent * 1000:.0f} mm target grid: check "
+                         "--units, or scale the part down")
+    vox = voxelize_mesh(centred, extent, grid).astype(np.uint8)
+    if not vox.any():
+        raise InputError(f"{path} is smaller than one {extent / grid * 1000:.1f} mm voxel: check --units")
+    props = mass_properties(centred, density)
+    physical = np.concatenate([[props.mass], props.com, props.principal_moments, [friction]])
+    return ImportedPart(centred, vox, physical, np.asarray(environment, dtype=np.float64), shift, extent)
+
+
+def _rows(part: ImportedPart) -> dict[str, np.ndarray]:
+    m = np.eye(4)
+    return {
+        "parts/class_id": np.array([-1], np.int16), "parts/stock_edge": np.array([np.nan]),
+        "parts/params": np.full((1, 8), np.nan), "samples/label": np.array([-1], np.int16),
+        "samples/voxels": part.voxels[None], "samples/physical": part.physical[None],
+        "samples/environment": part.environment[None], "samples/transform": m[None],
+        "samples/rotation": np.array([[1.0, 0, 0, 0]]), "samples/scale": np.array([1.0]),
+        "samples/translation": np.zeros((1, 3)),
+    }
+
+
+def write_imported(out: str | Path, part: ImportedPart, grid: int, extent: float, overwrite: bool = False,
+                   source: str = "") -> None:
+    """A one-sample target dataset holding the imported part (same schema as generated ones)."""
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise InputError(f"{out} already exists: pass --overwrite to replace it, or --append to add to it")
+    config = {"imported": str(source), "grid": grid, "extent": extent}
+    with atomic_output(out) as tmp, h5py.File(tmp, "w") as f:
+        write_attrs(f, "targets", config, 0, dataset_attrs(TargetConfig(parts=1, samples=1, grid=grid,
+                                                                         extent=extent)))
+        for k, v in _rows(part).items():
+            create_dataset(f, k, v.shape, v.dtype, resizable=True)[...] = v
+        create_dataset(f, "samples/part_index", (1,), np.int64, resizable=True)[...] = 0
+        _write_mesh(f, 0, part.mesh)
+
+
+def append_imported(dataset: str | Path, part: ImportedPart) -> int:
+    """Append the part to an existing target dataset (copy, append, rename); returns its sample index."""
+    dataset = Path(dataset)
+    with open_dataset(dataset, "targets", ("samples/voxels",)) as src:
+        n, ext = int(src.attrs["grid_n"]), float(src.attrs["extent"])
+        if part.voxels.shape[0] != n or abs(part.extent - ext) > 1e-12:
+            raise InputError(f"{dataset} uses a {n}^3 grid of {ext} m; import with --grid {n} --extent {ext}")
+        rows = _rows(part)
+        n_parts = src["parts/class_id"].shape[0]
+        index = src["samples/voxels"].shape[0]
+        rows["samples/part_index"] = np.array([n_parts], np.int64)
+        rows["samples/occupancy"] = part.voxels[None].astype(np.float16)
+        keys = [f"{g}/{k}" for g in ("parts", "samples") for k in src[g]]
+        missing = [k for k in rows if k != "samples/occupancy" and k not in keys]
+        if missing:
+            raise InputError(f"{dataset} lacks {', '.join(missing)}: regenerate it with this version")
+        with atomic_output(dataset) as tmp, h5py.File(tmp, "w") as dst:
+            for k, v in src.attrs.items():
+                dst.attrs[k] = v
+            history = json.loads(src.attrs.get("appended", "[]"))
+            dst.attrs["appended"] = json.dumps(history + [index])
+            for key in keys:
+                if key not in rows:
+                    raise InputError(f"{dataset} has a field {key} this version cannot fill: regenerate it")
+                d = src[key]
+                out = create_dataset(dst, key, (d.shape[0] + 1, *d.shape[1:]), d.dtype, resizable=True)
+                step = max(1, (1 << 24) // max(1, int(np.prod(d.shape[1:])) * d.dtype.itemsize))
+                for a in range(0, d.shape[0], step):
+                    block = d[a : a + step]
+                    out[a : a + len(block)] = block
+                out[d.shape[0]] = rows[key][0]
+            if "meshes" in src:
+                src.copy(src["meshes"], dst, "meshes")
+            _write_mesh(dst, n_parts, part.mesh)
+    return index
+
+
+def _write_mesh(f: h5py.File, part_index: int, mesh: Mesh) -> None:
+    g = f.require_group(f"meshes/{part_index}")
+    g.create_dataset("vertices", data=mesh.vertices, track_times=False)
+    g.create_dataset("faces", data=mesh.faces, track_times=False)

@@ -1,0 +1,61 @@
+"""The data and show commands as a user runs them: help, outputs, and one-line errors (exit 2)."""
+
+import h5py
+import numpy as np
+import trimesh
+from conftest import run_cli
+
+
+def assert_one_line_error(proc, *words):
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def test_help_explains_every_stage():
+    proc = run_cli("--help")
+    assert proc.returncode == 0
+    for cmd in ("data", "show", "bench"):
+        assert cmd in proc.stdout
+    proc = run_cli("data", "targets", "--help")
+    assert proc.returncode == 0 and "--count" in proc.stdout and "resumable" in proc.stdout
+
+
+def test_data_targets_then_show(tmp_path):
+    proc = run_cli("data", "targets", "--count", "48", "--seed", "3", "--out", "t.h5", "--json", "s.json",
+                   cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    with h5py.File(tmp_path / "t.h5") as f:
+        assert f["samples/voxels"].shape == (48, 16, 16, 16)
+    assert '"samples_per_s"' in (tmp_path / "s.json").read_text()
+    proc = run_cli("show", "t.h5", "--index", "0,5", "--out", "s.png", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bad_inputs_get_one_line_errors_and_leave_nothing_behind(tmp_path):
+    assert_one_line_error(run_cli("data", "targets", "--count", "0", "--out", "a.h5", cwd=tmp_path), "count")
+    assert_one_line_error(run_cli("data", "targets", "--count", "-5", "--out", "a.h5", cwd=tmp_path), "count")
+    assert_one_line_error(run_cli("data", "targets", "--count", "24", "--classes", "sprocket", "--out", "a.h5",
+                                  cwd=tmp_path), "unknown feature class", "o_ring")
+    (tmp_path / "keep.h5").write_bytes(b"mine")
+    assert_one_line_error(run_cli("data", "targets", "--count", "24", "--out", "keep.h5", cwd=tmp_path),
+                          "--overwrite")
+    assert (tmp_path / "keep.h5").read_bytes() == b"mine"
+    trimesh.creation.box((30, 3, 3)).export(tmp_path / "big.stl")
+    assert_one_line_error(run_cli("data", "import-mesh", "big.stl", "--units", "cm", "--out", "b.h5",
+                                  cwd=tmp_path), "300.0 x 30.0 x 30.0 mm", "120 mm")
+    assert_one_line_error(run_cli("data", "import-mesh", "big.stl", "--units", "inch", "--out", "b.h5",
+                                  cwd=tmp_path), "inch")
+    (tmp_path / "junk.stl").write_bytes(np.random.default_rng(1).bytes(500))
+    assert_one_line_error(run_cli("data", "import-mesh", "junk.stl", "--units", "mm", "--out", "b.h5",
+                                  cwd=tmp_path))
+    (tmp_path / "trunc.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 100)
+    assert_one_line_error(run_cli("show", "trunc.h5", cwd=tmp_path), "trunc.h5")
+    with h5py.File(tmp_path / "foreign.h5", "w") as f:
+        f["x"] = 1
+    assert_one_line_error(run_cli("show", "foreign.h5", cwd=tmp_path), "not a grammargrasp targets dataset")
+    leftovers = sorted(p.name for p in tmp_path.iterdir())
+    assert leftovers == ["big.stl", "foreign.h5", "junk.stl", "keep.h5", "trunc.h5"]

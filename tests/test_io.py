@@ -1,0 +1,115 @@
+"""binvox files, user meshes with units, repair and refusal, appending to a dataset."""
+
+import struct
+
+import numpy as np
+import pytest
+import trimesh
+
+from grammargrasp.errors import InputError
+from grammargrasp.io import load_mesh, read_binvox, read_target, write_binvox
+from grammargrasp.targets import TargetConfig, generate_targets
+from grammargrasp.userparts import append_imported, import_mesh, write_imported
+
+
+def test_binvox_round_trip(tmp_path, rng):
+    vox = rng.random((16, 16, 16)) < 0.3
+    vox[:, :, :3] = True  # long runs (> 255) exercise the run-length split
+    write_binvox(tmp_path / "v.binvox", vox, (-0.06, -0.06, -0.06), 0.12)
+    back, translate, scale = read_binvox(tmp_path / "v.binvox")
+    assert np.array_equal(back, vox)
+    assert np.allclose(translate, -0.06) and scale == pytest.approx(0.12)
+
+
+def test_binvox_order_is_y_fastest_then_z_then_x(tmp_path):
+    vox = np.zeros((4, 4, 4), bool)
+    vox[0, 0, 1] = True  # x=0, y=0, z=1 -> flat index x*16 + z*4 + y = 4
+    write_binvox(tmp_path / "v.binvox", vox)
+    body = (tmp_path / "v.binvox").read_bytes().split(b"data\n", 1)[1]
+    assert list(body[:4]) == [0, 4, 1, 1]
+
+
+def test_binvox_garbage_is_refused(tmp_path):
+    (tmp_path / "g.binvox").write_bytes(b"#binvox 1\ndim 4 4 4\ndata\n\x01")
+    with pytest.raises(InputError, match="truncated"):
+        read_binvox(tmp_path / "g.binvox")
+
+
+def export_box(path, size_in_file_units):
+    trimesh.creation.box(size_in_file_units).export(path)
+
+
+@pytest.mark.parametrize("units,factor", [("cm", 0.01), ("mm", 0.001), ("m", 1.0)])
+def test_units_are_converted_on_import(tmp_path, units, factor):
+    size_m = np.array([0.05, 0.03, 0.02])
+    export_box(tmp_path / "part.stl", size_m / factor)
+    part = import_mesh(tmp_path / "part.stl", units)
+    assert np.allclose(part.size, size_m)
+    assert part.physical[0] == pytest.approx(1240 * np.prod(size_m), rel=1e-6)  # STL stores float32
+    assert part.voxels.sum() > 0
+
+
+def test_a_mesh_with_a_hole_is_repaired_and_an_open_shell_refused(tmp_path):
+    box = trimesh.creation.box((3, 3, 3))
+    top = box.face_normals[:, 2] > 0.5
+    holed = trimesh.Trimesh(box.vertices, box.faces[~top])  # the top face missing: a flat hole, safely closable
+    holed.export(tmp_path / "holed.stl")
+    assert import_mesh(tmp_path / "holed.stl", "cm").physical[0] == pytest.approx(1240 * 0.03**3, rel=1e-6)
+    sphere = trimesh.creation.icosphere(3, radius=2.0)
+    keep = sphere.triangles_center[:, 2] < 1.0  # a bowl: a large open rim
+    trimesh.Trimesh(sphere.vertices, sphere.faces[keep]).export(tmp_path / "bowl.stl")
+    with pytest.raises(InputError, match="not a closed solid"):
+        import_mesh(tmp_path / "bowl.stl", "cm")
+    bent = np.abs(box.face_normals[:, 2]) < 0.5
+    corner = np.flatnonzero(bent)[:1].tolist() + np.flatnonzero(top)[:1].tolist()  # a hole bent over an edge
+    trimesh.Trimesh(box.vertices, np.delete(box.faces, corner, axis=0)).export(tmp_path / "bent.stl")
+    with pytest.raises(InputError, match="not a closed solid"):
+        import_mesh(tmp_path / "bent.stl", "cm")
+
+
+def test_bad_mesh_files_get_one_line_errors(tmp_path):
+    (tmp_path / "empty.stl").write_bytes(b"")
+    (tmp_path / "garbage.stl").write_bytes(np.random.default_rng(0).bytes(3000))
+    export_box(tmp_path / "good.stl", (3, 3, 3))
+    data = (tmp_path / "good.stl").read_bytes()
+    (tmp_path / "truncated.stl").write_bytes(data[: len(data) // 2 + 7])
+    nan = bytearray(data)
+    nan[84 + 12 : 84 + 16] = struct.pack("<f", float("nan"))  # first vertex x of the first facet
+    (tmp_path / "nan.stl").write_bytes(bytes(nan))
+    for name, pattern in [("empty", "empty"), ("garbage", "could not be read|no triangles|closed"),
+                          ("truncated", "could not be read|truncated|no triangles|closed"),
+                          ("nan", "NaN"), ("missing", "does not exist")]:
+        with pytest.raises(InputError, match=pattern) as err:
+            load_mesh(tmp_path / f"{name}.stl", "cm")
+        assert "\n" not in str(err.value)
+    with pytest.raises(InputError, match="unknown units"):
+        load_mesh(tmp_path / "good.stl", "inch")
+
+
+def test_a_part_larger_than_the_grid_says_both_sizes(tmp_path):
+    export_box(tmp_path / "big.stl", (20, 3, 3))
+    with pytest.raises(InputError, match=r"200\.0 x 30\.0 x 30\.0 mm, larger than the 120 mm"):
+        import_mesh(tmp_path / "big.stl", "cm")
+
+
+def test_guessed_units_warn(tmp_path, caplog):
+    export_box(tmp_path / "mm.stl", (50, 30, 20))
+    part = import_mesh(tmp_path / "mm.stl", None)
+    assert np.allclose(part.size, [0.05, 0.03, 0.02])
+    assert "guessing 'mm'" in caplog.text
+
+
+def test_imported_part_appends_to_a_dataset_and_reads_back(tmp_path):
+    ds = generate_targets(tmp_path / "t.h5", TargetConfig(parts=4, samples=6), seed=0, progress=False)
+    export_box(tmp_path / "part.stl", (5, 3, 2))
+    part = import_mesh(tmp_path / "part.stl", "cm")
+    index = append_imported(ds, part)
+    assert index == 6
+    s = read_target(ds, index)
+    assert s.label == -1 and np.array_equal(s.voxels, part.voxels.astype(bool))
+    assert np.allclose(s.mesh.vertices, part.mesh.vertices)
+    assert read_target(ds, 5).label >= 0  # the old samples are intact
+    write_imported(tmp_path / "one.h5", part, 16, 0.12)
+    assert np.allclose(read_target(tmp_path / "one.h5", 0).physical, part.physical)
+    with pytest.raises(InputError, match="--grid 16"):
+        append_imported(ds, import_mesh(tmp_path / "part.stl", "cm", grid=32))
