@@ -10,11 +10,14 @@ on disk and the partial folder is removed at the end. See docs/formats.md.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import shutil
+import signal
 import subprocess
+import threading
 from collections.abc import Callable, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -136,23 +139,44 @@ def generate(
     done_units = n_units - sum(b - a for _, _, _, a, b, _ in todo)
     bar = tqdm(total=n_units, initial=done_units, unit=kind[:-1] if kind.endswith("s") else kind,
                desc=f"{kind} -> {out.name}", disable=not progress, dynamic_ncols=True)
-    try:
-        if workers == 1:
-            for job in todo:
-                index, arrays = _run_chunk(job)
-                _save_chunk(partial, index, arrays)
-                bar.update(job[4] - job[3])
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                sizes = {job[2]: job[4] - job[3] for job in todo}
-                for index, arrays in pool.map(_run_chunk, todo, chunksize=1):
+    with _sigterm_interrupts():
+        try:
+            if workers == 1:
+                for job in todo:
+                    index, arrays = _run_chunk(job)
                     _save_chunk(partial, index, arrays)
-                    bar.update(sizes[index])
-    finally:
-        bar.close()
+                    bar.update(job[4] - job[3])
+            else:
+                pool = ProcessPoolExecutor(max_workers=workers)
+                try:
+                    sizes = {job[2]: job[4] - job[3] for job in todo}
+                    for index, arrays in pool.map(_run_chunk, todo, chunksize=1):
+                        _save_chunk(partial, index, arrays)
+                        bar.update(sizes[index])
+                finally:  # on an interrupt: drop queued chunks, let running ones end, keep saved ones
+                    pool.shutdown(wait=True, cancel_futures=True)
+        finally:
+            bar.close()
     _assemble(out, partial, [i for i, _, _ in spans], kind, config, seed, attrs or {}, overwrite)
     shutil.rmtree(partial)
     return out
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """Treat SIGTERM like Ctrl-C while generating, so workers are stopped and chunks kept."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _assemble(out: Path, partial: Path, indices: list[int], kind: str, config: dict, seed: int,

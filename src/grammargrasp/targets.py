@@ -15,6 +15,7 @@ import numpy as np
 
 from .errors import InputError
 from .features import CLASS_NAMES, FEATURE_CLASSES, MAX_PARAMS, REF_EDGE, build_part
+from .rotations import quat_to_matrix, random_quaternion
 from .voxels import SUPPORTED_GRIDS, Mesh, cell_centres, mass_properties, supersample_points
 
 PHYSICAL_NAMES = ["mass_kg", "com_x_m", "com_y_m", "com_z_m", "I1_kgm2", "I2_kgm2", "I3_kgm2", "mu"]
@@ -140,22 +141,6 @@ def part_mesh(cls: str | int, params: np.ndarray, edge: float) -> Mesh:
 
 
 # --- augmentation ----------------------------------------------------------------------------
-
-
-def random_quaternion(rng: np.random.Generator) -> np.ndarray:
-    """A rotation uniform over SO(3) as a unit quaternion (w, x, y, z) with w >= 0."""
-    q = rng.normal(size=4)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 @dataclass(frozen=True)

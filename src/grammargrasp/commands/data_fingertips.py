@@ -1,0 +1,59 @@
+"""``grammargrasp data fingertips``: the fingertip designs dataset (AE2's data)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from ..atomic import atomic_output
+from ..fingertips.data import FingertipDataConfig, generate_fingertips
+from ..fingertips.families import FAMILY_NAMES
+
+
+def register_fingertips(data_subparsers: argparse._SubParsersAction) -> None:
+    """Add ``fingertips`` to the ``data`` command group."""
+    defaults = FingertipDataConfig()
+    p = data_subparsers.add_parser(
+        "fingertips", help="generate the fingertip designs dataset (HDF5)",
+        description="Sample fingertip designs (primitive family + parameters + smooth contact-surface "
+                    "perturbation + pad friction), voxelize each in its own grid, and draw TCP poses "
+                    "per design. Parallel over processes; rerun the same command to resume after a kill.",
+    )
+    p.add_argument("--out", type=Path, default=Path("fingertips.h5"),
+                   help="output HDF5 (default fingertips.h5)")
+    p.add_argument("--count", type=int, default=defaults.count,
+                   help="number of designs (default %(default)s)")
+    p.add_argument("--grid", type=int, default=defaults.grid, choices=(16, 32),
+                   help="voxels per side of the 0.04 m fingertip grid (default %(default)s)")
+    p.add_argument("--poses-per-design", type=int, default=defaults.poses_per_design,
+                   help="TCP poses per design; samples = count x this (default %(default)s)")
+    p.add_argument("--families", nargs="+", default=list(defaults.families), metavar="NAME",
+                   help=f"families to draw from, uniformly (default all: {' '.join(FAMILY_NAMES)})")
+    p.add_argument("--seed", type=int, default=0, help="root seed (default %(default)s)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="worker processes (default: all cores)")
+    p.add_argument("--chunk-size", type=int, default=64, help="designs per chunk file (default %(default)s)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    config = FingertipDataConfig(count=args.count, grid=args.grid, poses_per_design=args.poses_per_design,
+                                 families=tuple(args.families))
+    t0 = time.perf_counter()
+    out = generate_fingertips(args.out, config, seed=args.seed, workers=args.workers,
+                              overwrite=args.overwrite, chunk_size=args.chunk_size)
+    dt = time.perf_counter() - t0
+    summary = {"out": str(out), "designs": config.count, "samples": config.count * config.poses_per_design,
+               "grid": config.grid, "seconds": round(dt, 2), "designs_per_s": round(config.count / dt, 1),
+               "bytes": out.stat().st_size}
+    print(f"wrote {out}: {config.count} designs x {config.poses_per_design} poses at {config.grid}^3 in "
+          f"{dt:.1f} s ({summary['designs_per_s']} designs/s, {summary['bytes'] / 1e6:.1f} MB)")
+    if args.json is not None:
+        with atomic_output(args.json) as tmp:
+            tmp.write_text(json.dumps(summary, indent=2))
+    return 0
