@@ -18,6 +18,7 @@ from .errors import InputError
 COMMAND_MODULES = [
     "data",
     "show",
+    "grasp",
     "bench",
     "demo",
 ]

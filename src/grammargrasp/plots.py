@@ -61,7 +61,8 @@ def save(fig, out: str | Path) -> Path:
 
 def samples_figure(items: Sequence[tuple[str, np.ndarray, Mesh]], extent: float, out: str | Path) -> Path:
     """One row per item: its voxels beside its exact mesh."""
-    fig = plt.figure(figsize=(6.4, 3.0 * len(items)))
+    fig = plt.figure(figsize=(6.4, 3.4 * len(items)))
+    fig.subplots_adjust(hspace=0.45)
     for r, (title, vox, mesh) in enumerate(items):
         a = fig.add_subplot(len(items), 2, 2 * r + 1, projection="3d")
         draw_voxels(a, vox, extent)

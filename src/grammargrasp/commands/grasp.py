@@ -1,0 +1,119 @@
+"""``grammargrasp grasp``: run one grasp in the simulator, print the outcome, optionally render it.
+
+Rendering is offscreen through an explicit EGL context (``sim/render.py``; ``MUJOCO_GL=osmesa`` for
+OSMesa), so it works headless whatever ``MUJOCO_GL`` was when mujoco was first imported.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..environment import Environment
+from ..errors import InputError
+
+HELP_TARGET = "DATASET.h5:INDEX, a mesh file (STL/OBJ/PLY, with --units), or box:EDGE / box:X,Y,Z (m)"
+
+
+def load_target(spec: str, units: str | None = None):
+    """(SimTarget, environment vector or None) from a target argument of the CLI conventions."""
+    from ..io import parse_dataset_ref
+    from ..sim import SimTarget, box_mesh
+
+    if spec.startswith("box:"):
+        try:
+            edges = [float(v) for v in spec[4:].split(",")]
+        except ValueError:
+            raise InputError(f"bad box target {spec!r}: use box:0.05 or box:0.05,0.04,0.03 (metres)") from None
+        if len(edges) not in (1, 3):
+            raise InputError(f"bad box target {spec!r}: give one edge or three (metres)")
+        return SimTarget(box_mesh(edges[0] if len(edges) == 1 else tuple(edges)), name=spec), None
+    ref = parse_dataset_ref(spec)
+    if ref is not None:
+        from ..io import read_target
+
+        sample = read_target(*ref)
+        return SimTarget(sample.mesh, friction=float(sample.physical[7]), name=sample.source), sample.environment
+    from ..userparts import import_mesh
+
+    part = import_mesh(spec, units)
+    return SimTarget(part.mesh, friction=float(part.physical[7]), name=spec), None
+
+
+def parse_pose(text: str) -> list[float]:
+    """``x,y,z,qw,qx,qy,qz`` -> 7 floats (validated later by the simulator)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError(f"bad pose {text!r}: use x,y,z,qw,qx,qy,qz (metres, unit quaternion)") from None
+    if len(values) != 7:
+        raise InputError(f"pose needs 7 numbers x,y,z,qw,qx,qy,qz, got {len(values)}")
+    return values
+
+
+def grasp(target: str, fingertip: str, pose: str, environment: str | None = None, units: str | None = None,
+          render: str | None = None, json_path: str | None = None) -> dict[str, object]:
+    """Run one grasp from CLI-style arguments; returns the outcome dict (plus the inputs)."""
+    from ..sim import Scene, run_episode
+
+    tgt, env_vec = load_target(target, units)
+    if environment is not None:
+        env = Environment.parse(environment)
+    elif env_vec is not None:
+        env = Environment.from_vector(env_vec)
+    else:
+        env = Environment()
+    p = parse_pose(pose)
+    scene = Scene(tgt, fingertip, env)
+    if render:
+        from ..sim.render import render_episode
+
+        outcome = render_episode(scene, p, render)
+    else:
+        outcome = run_episode(scene, p)
+    result = {"target": tgt.name, "fingertip": fingertip, "pose": p, "target_boxes": scene.n_boxes,
+              "pad_friction": scene.pad_friction, **env.to_dict(), **outcome.to_dict()}
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(result, indent=2))
+    return result
+
+
+def summary(r: dict[str, object]) -> str:
+    """Human lines of a grasp result."""
+    verdict = "HELD" if r["success"] else f"FAILED ({r['failure_reason']})"
+    force = r["least_holding_force_N"]
+    lines = [
+        f"grasp {verdict}: quality {r['quality']:.3f} = success {r['quality_success']:.3f} + stability "
+        f"{r['quality_stability']:.3f} + force {r['quality_force']:.3f}",
+        f"  lifted {r['lifted_height_m'] * 1000:.1f} mm, slip {r['slip_mm']:.2f} mm, rotation "
+        f"{r['rotation_deg']:.2f} deg, least holding force "
+        + (f"{force:.2f} N" if force is not None else "n/a")
+        + f", peak penetration {r['peak_penetration_mm']:.2f} mm",
+        f"  {r['n_steps']} steps = {r['sim_time_s']:.2f} s simulated in {r['wall_time_s'] * 1000:.0f} ms; "
+        f"pad friction {r['pad_friction']:.3f} (environment factor {r['friction_factor']:.3f})"
+        + ("; UNSTABLE" if r["unstable"] else ""),
+    ]
+    return "\n".join(lines)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("grasp", help="run one grasp in the MuJoCo simulator and print its outcome",
+                              description="Run one grasp: approach, close, lift 10 cm, shake, then decay the "
+                              "grip to find the least holding force (docs/simulator.md).")
+    p.add_argument("--target", required=True, help=HELP_TARGET)
+    p.add_argument("--units", choices=("m", "cm", "mm"), help="units of a mesh file target")
+    p.add_argument("--fingertip", default="flat", help="DATASET.h5:INDEX or a fingertip family (default flat)")
+    p.add_argument("--pose", required=True, help="TCP pose in the target frame: x,y,z,qw,qx,qy,qz (m)")
+    p.add_argument("--environment", help="rh=50,t=20,irr=0,g=9.81 (default: the dataset sample's, else these)")
+    p.add_argument("--render", metavar="OUT.png|OUT.gif", help="a picture of the grasp or an animation")
+    p.add_argument("--json", metavar="OUT.json", help="write the outcome as JSON")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    result = grasp(args.target, args.fingertip, args.pose, args.environment, args.units, args.render, args.json)
+    print(summary(result))
+    if args.render:
+        print(f"  rendered {args.render}")
+    return 0

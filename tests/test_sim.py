@@ -1,0 +1,280 @@
+"""The grasp simulator with the real MuJoCo physics (no mocks): physics invariants, contracts, backends."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from grammargrasp import voxels
+from grammargrasp.environment import Environment
+from grammargrasp.errors import InputError
+from grammargrasp.fingertips import FAMILY_NAMES
+from grammargrasp.sim import (
+    EpisodeConfig,
+    GraspEvaluator,
+    GraspOutcome,
+    Scene,
+    SimTarget,
+    box_mesh,
+    evaluate,
+    run_episode,
+)
+from grammargrasp.sim.scene import combined_friction
+
+TOP_DOWN = [0.0, 1.0, 0.0, 0.0]  # TCP +z along world -z, fingers closing along world y
+CENTRED = [0.0, 0.0, 0.0, *TOP_DOWN]
+
+
+@pytest.fixture(scope="module")
+def block_scene() -> Scene:
+    return Scene(SimTarget(box_mesh(0.05)), "flat")
+
+
+def random_poses(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Half anywhere in the workspace, half tilted top-down grasps near the part (the hard cases)."""
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    far = np.concatenate([rng.uniform(-0.08, 0.08, (n, 3)), q], axis=1)
+    near = []
+    for _ in range(n):
+        yaw, tilt = rng.uniform(-np.pi, np.pi), rng.normal(0.0, 0.3)
+        qz = np.array([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)])
+        qx = np.array([math.cos(tilt / 2), math.sin(tilt / 2), 0, 0])
+        a, b = np.empty(4), np.empty(4)
+        mujoco.mju_mulQuat(a, qz, np.array(TOP_DOWN))
+        mujoco.mju_mulQuat(b, a, qx)
+        near.append(np.r_[rng.normal(0, 0.01, 2), rng.uniform(-0.01, 0.035), b])
+    return np.concatenate([far[: n // 2], np.array(near)[: n - n // 2]])
+
+
+def assert_finite(o: GraspOutcome) -> None:
+    for k, v in o.to_dict().items():
+        if isinstance(v, float):
+            assert math.isfinite(v), k
+    assert 0.0 <= o.quality <= 1.0
+
+
+def test_centred_grasp_across_a_50mm_block_holds(block_scene):
+    o = run_episode(block_scene, CENTRED)
+    assert o.success and o.failure_reason == "" and not o.unstable
+    assert o.lifted_height_m > 0.09
+    assert o.slip_mm < 1.0 and o.rotation_deg < 1.0
+    assert o.peak_penetration_mm < 1.0  # pads do not sink into the part
+    assert o.quality > 0.8
+
+
+def test_grasp_across_more_than_80mm_fails():
+    scene = Scene(SimTarget(box_mesh((0.04, 0.09, 0.04))), "flat")  # 90 mm along the closing axis
+    o = run_episode(scene, CENTRED)
+    assert not o.success and o.quality == 0.0
+    assert o.failure_reason == "start_in_collision" and o.n_steps == 0
+
+
+def test_a_miss_fails(block_scene):
+    o = run_episode(block_scene, [0.0, 0.1, 0.0, *TOP_DOWN])  # beside the block
+    assert not o.success and o.failure_reason == "missed" and o.quality == 0.0
+
+
+def test_object_at_rest_stays_at_rest(block_scene):
+    s = block_scene
+    s.reset(np.array([0.0, 0.0, 0.2]), np.array(TOP_DOWN))
+    start = s.data.qpos[s.part_qadr : s.part_qadr + 7].copy()
+    mujoco.mj_step(s.model, s.data, 1000)  # 2 s
+    end = s.data.qpos[s.part_qadr : s.part_qadr + 7]
+    assert np.linalg.norm(end[:3] - start[:3]) < 1e-4
+    assert abs(abs(float(np.dot(end[3:], start[3:]))) - 1.0) < 1e-8
+    assert np.abs(s.data.qvel).max() < 1e-3
+
+
+def test_scene_uses_exact_mass_properties(block_scene):
+    s = block_scene
+    mp = voxels.mass_properties(box_mesh(0.05), 1240.0)
+    assert s.model.body_mass[s.part_body] == pytest.approx(mp.mass, rel=1e-9)
+    np.testing.assert_allclose(s.model.body_ipos[s.part_body], mp.com, atol=1e-12)
+    assert sorted(s.model.body_inertia[s.part_body]) == pytest.approx(sorted(mp.principal_moments), rel=1e-6)
+    assert s.n_boxes == 1  # the block's voxels merge into one box
+
+
+def test_random_poses_give_no_nan_and_no_crash(block_scene):
+    poses = random_poses(np.random.default_rng(7), 200)
+    outcomes = [run_episode(block_scene, p) for p in poses]
+    for o in outcomes:
+        assert_finite(o)
+    assert sum(o.unstable for o in outcomes) <= 2  # instabilities are reported, never raised
+    assert any(o.success for o in outcomes)
+
+
+@pytest.mark.parametrize("mu", [0.3, 0.8])
+def test_least_holding_force_agrees_with_coulomb(mu):
+    scene = Scene(SimTarget(box_mesh(0.05), friction=mu), "flat")
+    o = run_episode(scene, CENTRED)
+    assert o.success
+    coulomb = scene.mass_properties.mass * 9.81 / (2 * scene.pad_friction)
+    assert o.least_holding_force_N == pytest.approx(coulomb, rel=0.2)
+
+
+def test_featurenet_part_of_many_boxes_holds_like_coulomb():
+    targets = pytest.importorskip("grammargrasp.targets")
+    spec = targets.sample_part(np.random.default_rng(1), targets.class_id("o_ring"),
+                               targets.TargetConfig(parts=1, samples=1))
+    scene = Scene(SimTarget(spec.mesh(), friction=0.4), "flat")
+    assert scene.n_boxes > 10  # seams between merged boxes must not snag the pads
+    com = scene.mass_properties.com
+    o = run_episode(scene, [com[0], com[1], com[2], *TOP_DOWN])
+    assert o.success
+    coulomb = scene.mass_properties.mass * 9.81 / (2 * scene.pad_friction)
+    assert o.least_holding_force_N == pytest.approx(coulomb, rel=0.2)
+
+
+def test_humidity_moves_the_least_holding_force_the_documented_way(block_scene):
+    dry, humid = Environment(relative_humidity=0.0), Environment(relative_humidity=60.0)
+    f_dry = run_episode(block_scene, CENTRED, dry).least_holding_force_N
+    f_humid = run_episode(block_scene, CENTRED, humid).least_holding_force_N
+    block_scene.apply_environment(Environment())
+    # more friction at the humidity peak -> less force needed, in proportion (Coulomb: F ~ 1 / mu)
+    assert f_humid < f_dry
+    assert f_dry / f_humid == pytest.approx(humid.friction_factor / dry.friction_factor, rel=0.06)
+
+
+def test_zero_gravity_holds_through_the_disturbance(block_scene):
+    o = run_episode(block_scene, CENTRED, Environment(gravity=0.0))
+    block_scene.apply_environment(Environment())
+    assert o.success and o.slip_mm < 1.0
+    assert o.least_holding_force_N == pytest.approx(EpisodeConfig().force_floor, rel=1e-6)
+
+
+def test_quality_equals_the_sum_of_its_logged_parts(block_scene):
+    poses = [CENTRED, [0.0, 0.01, 0.01, *TOP_DOWN], [0.0, 0.1, 0.0, *TOP_DOWN]]
+    for o in (run_episode(block_scene, p) for p in poses):
+        assert o.quality == o.quality_success + o.quality_stability + o.quality_force
+        d = o.to_dict()
+        assert d["quality"] == d["quality_success"] + d["quality_stability"] + d["quality_force"]
+
+
+def test_injected_nan_is_an_unstable_outcome_not_an_exception(block_scene):
+    count = [0]
+
+    def poison(phase: str, scene: Scene) -> None:
+        count[0] += 1
+        if count[0] == 300:
+            scene.data.qvel[:] = np.nan
+
+    o = run_episode(block_scene, CENTRED, recorder=poison)
+    assert o.unstable and not o.success and o.quality == 0.0 and o.failure_reason == "unstable"
+    assert_finite(o)
+    assert run_episode(block_scene, CENTRED).success  # the next reset recovers
+
+
+def test_repeated_runs_and_backends_give_identical_outcomes():
+    target = SimTarget(box_mesh((0.05, 0.04, 0.03)))
+    poses = random_poses(np.random.default_rng(3), 6)
+    serial = evaluate(target, "flat", poses, backend="serial")
+    assert evaluate(target, "flat", poses, backend="serial") == serial
+    assert evaluate(target, "flat", poses, backend="process", workers=2) == serial
+    with GraspEvaluator(target, "flat", backend="process", workers=2) as ev:  # one pool, two batches
+        assert ev.evaluate(poses[:3]) == serial[:3] and ev.evaluate(poses) == serial
+    with GraspEvaluator(target, "flat", backend="process", workers=2, start_method="spawn") as ev:
+        assert ev.evaluate(poses) == serial  # workers that compile their own scene agree too
+    noisy = EpisodeConfig(pose_noise=0.002)
+    a = evaluate(target, "flat", poses, backend="serial", config=noisy, seed=11)
+    assert evaluate(target, "flat", poses, backend="process", workers=2, config=noisy, seed=11) == a
+
+
+def test_ray_backend_matches_or_says_what_is_missing():
+    target, poses = SimTarget(box_mesh(0.05)), np.array([CENTRED])
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        with pytest.raises(InputError, match="ray"):
+            evaluate(target, "flat", poses, backend="ray", workers=2)
+        return
+    assert evaluate(target, "flat", poses, backend="ray", workers=1) == evaluate(target, "flat", poses,
+                                                                                    backend="serial")
+
+
+@pytest.mark.parametrize("pose,match", [
+    ([0, 0, 0, 0, 1, 0, float("nan")], "NaN"),
+    ([0, 0, float("inf"), 0, 1, 0, 0], "NaN"),
+    ([0, 0, 0, 0, 2.0, 0, 0], "norm"),
+    ([0.5, 0, 0, 0, 1, 0, 0], "workspace"),
+    ([0, 0, 0, 1, 0, 0], "7 numbers"),
+])
+def test_bad_poses_are_input_errors(block_scene, pose, match):
+    with pytest.raises(InputError, match=match):
+        run_episode(block_scene, pose)
+    with pytest.raises(InputError):
+        evaluate(SimTarget(box_mesh(0.05)), "flat", [pose] if len(pose) == 7 else pose, backend="serial")
+
+
+def test_near_unit_quaternions_are_normalised(block_scene):
+    a = run_episode(block_scene, [0, 0, 0, 0, 1.02, 0, 0])
+    b = run_episode(block_scene, [0, 0, 0, 0, -1.0, 0, 0])  # -q is the same rotation
+    assert a == run_episode(block_scene, CENTRED) == b
+
+
+def test_empty_or_tiny_targets_are_input_errors():
+    with pytest.raises(InputError):
+        Scene(voxels.Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)), "flat")
+    with pytest.raises(InputError):
+        Scene(SimTarget(box_mesh(0.001)), "flat")  # smaller than a 3.75 mm voxel
+    with pytest.raises(InputError):
+        Scene(SimTarget(box_mesh(0.05)), "no_such_fingertip")
+    with pytest.raises(InputError, match="outside"):
+        Scene(SimTarget(box_mesh(0.15)), "flat")
+    bad = box_mesh(0.05)
+    with pytest.raises(InputError, match="do not exist"):
+        Scene(voxels.Mesh(bad.vertices, bad.faces + 100), "flat")
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_every_fingertip_family_mounts_and_grasps(block_scene, family):
+    scene = Scene(SimTarget(box_mesh(0.05)), family)
+    o = run_episode(scene, CENTRED)
+    assert_finite(o)
+    assert not o.unstable
+    assert o.success, o.failure_reason
+
+
+def test_friction_combination_and_environment_are_applied(block_scene):
+    s = block_scene
+    env = Environment(relative_humidity=0.0, temperature=35.0, irradiance=500.0)
+    s.apply_environment(env)
+    try:
+        expected = combined_friction(s.target.friction, s.tip.friction, env.friction_factor)
+        assert s.pad_friction == pytest.approx(expected, rel=1e-12)
+        assert s.model.opt.gravity[2] == -env.gravity
+    finally:
+        s.apply_environment(Environment())
+
+
+def test_grasp_command_smoke(tmp_path):
+    import json
+
+    import trimesh
+
+    from grammargrasp.commands.grasp import grasp, summary
+
+    r = grasp("box:0.05", "flat", "0,0,0,0,1,0,0", "rh=40,t=25,irr=0,g=9.81", json_path=str(tmp_path / "o.json"))
+    assert r["success"] and "HELD" in summary(r)
+    assert json.loads((tmp_path / "o.json").read_text())["quality"] == r["quality"]
+    trimesh.creation.box(extents=(50, 50, 50)).export(tmp_path / "block.stl")  # millimetres
+    r2 = grasp(str(tmp_path / "block.stl"), "flat", "0,0,0,0,1,0,0", units="mm")
+    assert r2["success"]
+    with pytest.raises(InputError):
+        grasp("box:0.05", "flat", "0,0,0,1")
+    try:
+        grasp("box:0.05", "flat", "0,0,0,0,1,0,0", render=str(tmp_path / "g.png"))
+    except InputError as exc:  # no EGL on this machine
+        pytest.skip(str(exc))
+    assert (tmp_path / "g.png").stat().st_size > 1000
+
+
+def test_bench_sim_smoke(tmp_path):
+    from grammargrasp.commands.bench_sim import bench_sim
+
+    r = bench_sim(tmp_path / "b.json", episodes=4)
+    assert r["episodes_per_s_1_worker"] > 0 and r["episode_to_raw_ratio"] is not None
+    assert (tmp_path / "b.json").exists()
