@@ -215,6 +215,13 @@ def test_near_unit_quaternions_are_normalised(block_scene):
     assert a == run_episode(block_scene, CENTRED) == b
 
 
+def test_the_callers_pose_is_never_written(block_scene):
+    pose = np.array([0, 0, 0, 0, -1.02, 0, 0])
+    pose.setflags(write=False)  # as Ray and shared memory hand it over
+    run_episode(block_scene, pose)
+    assert pose.tolist() == [0, 0, 0, 0, -1.02, 0, 0]
+
+
 def test_empty_or_tiny_targets_are_input_errors():
     with pytest.raises(InputError):
         Scene(voxels.Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)), "flat")

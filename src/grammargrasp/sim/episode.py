@@ -34,7 +34,7 @@ Recorder = Callable[[str, Scene], None]
 def validate_pose(pose: object, config_workspace: float, quat_tolerance: float) -> np.ndarray:
     """(7,) ``[x, y, z, qw, qx, qy, qz]`` with a unit, w >= 0 quaternion; InputError if unusable."""
     try:
-        p = np.asarray(pose, dtype=np.float64).reshape(-1)
+        p = np.array(pose, dtype=np.float64).reshape(-1)  # a copy: never write into the caller's pose
     except (TypeError, ValueError):
         raise InputError(f"pose must be 7 numbers [x, y, z, qw, qx, qy, qz], got {pose!r}") from None
     if p.shape != (7,):

@@ -1,0 +1,33 @@
+"""Exploration (paper section III.D, eq. 19-28): search spaces, reward, PoWER and CMA-ES, the loop.
+
+See docs/exploration.md. The simulator and the Grammarizer plug in through the Protocols of
+:mod:`.base` (Outcome, Objective) and :mod:`.spaces` (PoseDecoder, LatentPenalty).
+"""
+
+from .adapt import AdaptConfig, AdaptRecord, Agent, ChangePair, PhaseRecord, run_adaptation, run_protocol
+from .base import Explorer, Objective, Outcome, SearchSpace, SpaceSample, pose_seed
+from .cmaes import CMAES, CMAESConfig
+from .loop import EXPLORERS, RunResult, make_explorer, meta_path, run, state_path
+from .power import PoWER, PoWERConfig
+from .reward import QUALITY_FNS, RewardConfig, Rewards, StopConfig, StopRule, compute_rewards
+from .spaces import (
+    SPACES,
+    LatentPenalty,
+    LatentSpace,
+    LatentSpaceConfig,
+    PoseDecoder,
+    PoseSpace,
+    PoseSpaceConfig,
+    finalize_poses,
+    grammarizer_callables,
+)
+from .stats import Interval, paired_bootstrap_improvement, plot_curves, summarize
+
+__all__ = [
+    "AdaptConfig", "AdaptRecord", "Agent", "CMAES", "CMAESConfig", "ChangePair", "EXPLORERS", "Explorer",
+    "Interval", "LatentPenalty", "LatentSpace", "LatentSpaceConfig", "Objective", "Outcome", "PhaseRecord",
+    "PoWER", "PoWERConfig", "PoseDecoder", "PoseSpace", "PoseSpaceConfig", "QUALITY_FNS", "RewardConfig",
+    "Rewards", "RunResult", "SPACES", "SearchSpace", "SpaceSample", "StopConfig", "StopRule", "compute_rewards",
+    "finalize_poses", "grammarizer_callables", "make_explorer", "meta_path", "paired_bootstrap_improvement",
+    "plot_curves", "pose_seed", "run", "run_adaptation", "run_protocol", "state_path", "summarize",
+]

@@ -1,0 +1,206 @@
+"""The adaptation protocol (paper, results): learn a task, change the gripper or the target, re-learn.
+
+For each change pair (task A -> task B), each agent and each seed:
+
+1. phase 1: a fresh explorer learns task A until eq. (28) holds (success rate over the last M
+   episodes >= R_success) or its budget cap is spent;
+2. the task changes: the explorer forgets its reward memory (:meth:`Explorer.on_change`) but keeps
+   its policy (mean and spread; ``AdaptConfig.reset_spread`` re-opens the spread instead). The latent
+   agent's space is rebuilt for task B by its ``space_for`` -- z_C re-encoded from the new pair, the
+   perturbation policy carried over (:meth:`LatentSpace.reanchored`); the pose agent keeps its pose
+   policy in the same pose space;
+3. phase 2: episodes are counted from the change until eq. (28) holds again (a fresh window) or the
+   cap is spent.
+
+A phase that hits its cap is *censored*: it is recorded with ``reached_at = None`` and the number of
+episodes it ran, never as if it had succeeded at the cap. Phase 2 runs even after a censored phase 1
+(flagged by ``phase1.reached``). The protocol knows nothing of the simulator: it takes a callable
+``objective_for(task)`` and, per agent, ``space_for(task)``; tasks are opaque keys.
+
+Seeds: run (pair i, seed s) draws from ``SeedSequence(s, spawn_key=(i,))``, spawned into one child per
+phase; every agent gets the same children, so agents are paired by (pair, seed).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from ..errors import InputError
+from .base import Objective, SearchSpace
+from .cmaes import CMAESConfig
+from .loop import RunResult, make_explorer, run
+from .power import PoWERConfig
+from .reward import RewardConfig, StopConfig
+
+log = logging.getLogger(__name__)
+
+KINDS = ("gripper", "target")
+
+
+@dataclass(frozen=True)
+class ChangePair:
+    """One task change: phase 1 learns ``before``, phase 2 ``after``."""
+
+    name: str
+    """Label of the pair (unique within an experiment)."""
+    kind: str
+    """What changed: gripper (the fingertip) or target."""
+    before: Hashable
+    """Task key of phase 1, passed to ``objective_for`` and ``space_for`` (e.g. (target id, fingertip id))."""
+    after: Hashable
+    """Task key of phase 2."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise InputError(f"ChangePair.kind {self.kind!r}: choose one of {', '.join(KINDS)}")
+
+
+@dataclass(frozen=True)
+class Agent:
+    """An explorer family in one search space."""
+
+    name: str
+    """Label, e.g. latent or pose."""
+    space_for: Callable[[Hashable], SearchSpace]
+    """Task -> search space (latent: anchored on the task's z_C; pose: the pose space)."""
+    explorer: str = "power"
+    """Registry name in EXPLORERS."""
+    explorer_config: PoWERConfig | CMAESConfig | None = None
+    """Explorer settings; None = the registry's defaults."""
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """Budgets and rules of the adaptation protocol."""
+
+    phase1_budget: int = 400
+    """Episode cap of phase 1 (learning the first task)."""
+    phase2_budget: int = 400
+    """Episode cap of phase 2 (after the change)."""
+    stop: StopConfig = field(default_factory=StopConfig)
+    """Eq. (28): window M and threshold R_success."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Eq. (23) weights."""
+    reset_spread: bool = False
+    """At the change, put the policy spread back to its initial value (default: keep the learned one)."""
+
+    def __post_init__(self) -> None:
+        if self.phase1_budget < 1 or self.phase2_budget < 1:
+            raise InputError("AdaptConfig budgets must be >= 1 episode")
+
+
+@dataclass
+class PhaseRecord:
+    """One phase of one run."""
+
+    reached_at: int | None
+    """Episodes (counted from the phase start) until eq. (28) held; None = censored at the cap."""
+    episodes_run: int
+    """Episodes executed in the phase (the cap when censored)."""
+    cap: int
+    """The phase's episode cap."""
+    wall_time_s: float
+    """Wall time of the phase, s."""
+    wall_time_to_reach_s: float | None
+    """Wall time until eq. (28) held (end of that batch), s; None when censored."""
+    first_batch_success: float
+    """Success rate of the phase's first batch (after the change: the zero-shot success)."""
+    successes: list[bool]
+    """Per-episode success, in order."""
+
+    @property
+    def reached(self) -> bool:
+        return self.reached_at is not None
+
+    @classmethod
+    def from_result(cls, r: RunResult, cap: int) -> PhaseRecord:
+        return cls(r.reached_at, r.episodes, cap, r.wall_time_s, r.wall_time_to_reach_s, r.first_batch_success,
+                   list(r.successes))
+
+
+@dataclass
+class AdaptRecord:
+    """One (agent, pair, seed) run of the protocol."""
+
+    agent: str
+    """Agent name."""
+    pair: str
+    """Change pair name."""
+    kind: str
+    """gripper or target."""
+    seed: int
+    """The run's seed."""
+    phase1: PhaseRecord
+    """Learning the first task."""
+    phase2: PhaseRecord
+    """Re-learning after the change."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> AdaptRecord:
+        return cls(d["agent"], d["pair"], d["kind"], int(d["seed"]), PhaseRecord(**d["phase1"]),
+                   PhaseRecord(**d["phase2"]))
+
+
+def run_adaptation(pair: ChangePair, pair_index: int, agent: Agent, objective_for: Callable[[Hashable], Objective],
+                   seed: int, config: AdaptConfig = AdaptConfig(), log_dir: str | Path | None = None) -> AdaptRecord:
+    """Both phases of one (agent, pair, seed) run; see the module docstring."""
+    s1, s2 = np.random.SeedSequence(seed, spawn_key=(pair_index,)).spawn(2)
+    space1 = agent.space_for(pair.before)
+    explorer = make_explorer(agent.explorer, space1, agent.explorer_config)
+    logs = [None, None]
+    if log_dir is not None:
+        d = Path(log_dir) / agent.name / pair.name / f"seed{seed}"
+        logs = [d / "phase1.jsonl", d / "phase2.jsonl"]
+    kw = {"reward": config.reward, "stop": config.stop, "progress": False}
+    r1 = run(objective_for(pair.before), space1, explorer, config.phase1_budget, s1, logs[0], **kw)
+    explorer.on_change()
+    if config.reset_spread:
+        explorer.reset_spread()
+    space2 = agent.space_for(pair.after)
+    if space2.dim != space1.dim:
+        raise InputError(f"agent {agent.name}: the space changed size at the change ({space1.dim} -> {space2.dim})")
+    r2 = run(objective_for(pair.after), space2, explorer, config.phase2_budget, s2, logs[1], **kw)
+    return AdaptRecord(agent.name, pair.name, pair.kind, seed, PhaseRecord.from_result(r1, config.phase1_budget),
+                       PhaseRecord.from_result(r2, config.phase2_budget))
+
+
+def run_protocol(pairs: Sequence[ChangePair], agents: Sequence[Agent], objective_for: Callable[[Hashable], Objective],
+                 seeds: Sequence[int], config: AdaptConfig = AdaptConfig(), log_dir: str | Path | None = None,
+                 progress: bool = True) -> list[AdaptRecord]:
+    """Every (pair, seed, agent) run, in that order; written to ``log_dir/records.jsonl`` when given."""
+    names = [p.name for p in pairs]
+    if len(set(names)) != len(names):
+        raise InputError("change pair names must be unique")
+    if len({a.name for a in agents}) != len(agents):
+        raise InputError("agent names must be unique")
+    jobs = [(i, p, s, a) for i, p in enumerate(pairs) for s in seeds for a in agents]
+    records = []
+    for i, p, s, a in tqdm(jobs, desc="adapt", unit="run", disable=not progress):
+        rec = run_adaptation(p, i, a, objective_for, s, config, log_dir)
+        log.info("%s %s seed %d: phase1 %s, phase2 %s", a.name, p.name, s, rec.phase1.reached_at, rec.phase2.reached_at)
+        records.append(rec)
+    if log_dir is not None:
+        write_records(Path(log_dir) / "records.jsonl", records)
+    return records
+
+
+def write_records(path: str | Path, records: Sequence[AdaptRecord]) -> None:
+    """One JSON line per record."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text("".join(json.dumps(r.to_dict(), sort_keys=True) + "\n" for r in records))
+
+
+def read_records(path: str | Path) -> list[AdaptRecord]:
+    """The records of :func:`write_records`."""
+    return [AdaptRecord.from_dict(json.loads(line)) for line in Path(path).read_text().splitlines() if line.strip()]

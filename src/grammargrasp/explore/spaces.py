@@ -1,0 +1,215 @@
+"""Search spaces: what the explorer's parameter vectors mean (paper eq. 21-27).
+
+- :class:`PoseSpace`, the "observable environment" baseline: a parameter vector is the raw pose
+  ``[x, y, z, qw, qx, qy, qz]`` (7 numbers). Before execution the quaternion is re-normalised and made
+  canonical (``qw >= 0``) and the position is clipped to the workspace box; the parameters themselves
+  are never canonicalised, so the policy sees no discontinuity. Penalties are zero.
+- :class:`LatentSpace`: a parameter vector is a perturbation ``delta`` of the anchor ``z_C`` (eq. 21);
+  ``z_C + delta`` is decoded to a pose by a callable from outside (the Grammarizer: AE3 then AE2,
+  eq. 26-27) and the eq. (23) reconstruction terms come from a second callable. A task change
+  re-anchors the space on the new pair's ``z_C`` (:meth:`LatentSpace.reanchored`); the policy over
+  ``delta`` carries over.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..errors import InputError
+from ..rotations import canonical
+from .base import SpaceSample
+
+
+class PoseDecoder(Protocol):
+    """``(B, k)`` z_C -> ``(B, 7)`` poses: ``Grammarizer.decode_pose`` on numpy input satisfies it."""
+
+    def __call__(self, z_c: np.ndarray) -> np.ndarray: ...
+
+
+class LatentPenalty(Protocol):
+    """``(B, k)`` z_C -> ``(|z^_T - z_T|^2, |z^_G - z_G|^2)``, two ``(B,)`` arrays, for the anchored pair."""
+
+    def __call__(self, z_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def finalize_poses(poses: np.ndarray, workspace: float) -> np.ndarray:
+    """(B, 7) executable poses: quaternion re-normalised, canonical (w >= 0), position clipped to the box.
+
+    A quaternion of (near) zero norm, which has no direction, becomes the identity. Returns a new array.
+    """
+    p = np.array(poses, dtype=np.float64, copy=True).reshape(-1, 7)
+    q = p[:, 3:]
+    bad = ~(np.linalg.norm(q, axis=1) > 1e-9)
+    q[bad] = (1.0, 0.0, 0.0, 0.0)
+    p[:, 3:] = canonical(q)
+    p[:, :3] = np.clip(p[:, :3], -workspace, workspace)
+    return p
+
+
+def _as_batch(params: np.ndarray, dim: int) -> np.ndarray:
+    a = np.asarray(params, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != dim:
+        raise InputError(f"parameters must have shape (B, {dim}), got {a.shape}")
+    return a
+
+
+@dataclass(frozen=True)
+class PoseSpaceConfig:
+    """The raw-pose search space of the baseline agent."""
+
+    start: tuple[float, ...] = (0.0, 0.0, 0.06, 0.0, 1.0, 0.0, 0.0)
+    """Initial policy mean [x, y, z, qw, qx, qy, qz]: default 6 cm above the grid centre, approaching down."""
+    position_std: float = 0.01
+    """Initial policy std of each position coordinate, m."""
+    quaternion_std: float = 0.1
+    """Initial policy std of each quaternion component (of a unit quaternion)."""
+    workspace: float = 0.2
+    """Executed positions are clipped to |x|, |y|, |z| <= workspace, m (the simulator refuses beyond 0.25)."""
+
+    def __post_init__(self) -> None:
+        if len(self.start) != 7 or not np.isfinite(self.start).all():
+            raise InputError(f"PoseSpaceConfig.start must be 7 finite numbers, got {self.start!r}")
+        if np.linalg.norm(self.start[3:]) < 1e-9:
+            raise InputError("PoseSpaceConfig.start has a zero quaternion")
+        if not (self.position_std > 0 and self.quaternion_std > 0):
+            raise InputError("PoseSpaceConfig.position_std and quaternion_std must be positive")
+        if not self.workspace > 0:
+            raise InputError(f"PoseSpaceConfig.workspace must be positive, got {self.workspace}")
+
+
+@dataclass(frozen=True)
+class PoseSpace:
+    """Parameters = the raw pose; see the module docstring."""
+
+    config: PoseSpaceConfig = PoseSpaceConfig()
+    """The space's settings."""
+    name: str = "pose"
+    """Registry name."""
+
+    @property
+    def dim(self) -> int:
+        return 7
+
+    def initial_mean(self) -> np.ndarray:
+        return np.array(self.config.start, dtype=np.float64)
+
+    def initial_std(self) -> np.ndarray:
+        c = self.config
+        return np.array([c.position_std] * 3 + [c.quaternion_std] * 4)
+
+    def to_poses(self, params: np.ndarray) -> SpaceSample:
+        p = _as_batch(params, 7)
+        zeros = np.zeros(len(p))
+        return SpaceSample(finalize_poses(p, self.config.workspace), zeros, zeros.copy())
+
+
+@dataclass(frozen=True)
+class LatentSpaceConfig:
+    """The z_C perturbation search space of the latent agent."""
+
+    std: float = 0.3
+    """Initial policy std of each component of delta, in z_C units."""
+    workspace: float = 0.2
+    """Decoded positions are clipped to |x|, |y|, |z| <= workspace, m."""
+
+    def __post_init__(self) -> None:
+        if not self.std > 0:
+            raise InputError(f"LatentSpaceConfig.std must be positive, got {self.std}")
+        if not self.workspace > 0:
+            raise InputError(f"LatentSpaceConfig.workspace must be positive, got {self.workspace}")
+
+
+@dataclass(frozen=True, eq=False)
+class LatentSpace:
+    """Parameters = delta; pose = decode(z_C + delta); see the module docstring."""
+
+    z_c: np.ndarray
+    """(k,) the anchor: z_C of the current (target, fingertip, pose) triple."""
+    decode: PoseDecoder
+    """z_C' -> pose (the Grammarizer's AE3 + AE2 pose decoder)."""
+    penalty: LatentPenalty | None = None
+    """z_C' -> the two eq. (23) reconstruction terms for the anchored pair; None = zeros."""
+    config: LatentSpaceConfig = field(default_factory=LatentSpaceConfig)
+    """The space's settings."""
+    name: str = "latent"
+    """Registry name."""
+
+    def __post_init__(self) -> None:
+        z = np.array(self.z_c, dtype=np.float64).reshape(-1)
+        if z.size == 0 or not np.isfinite(z).all():
+            raise InputError("LatentSpace.z_c must be a non-empty finite vector")
+        z.setflags(write=False)
+        object.__setattr__(self, "z_c", z)
+
+    @property
+    def dim(self) -> int:
+        return int(self.z_c.size)
+
+    def initial_mean(self) -> np.ndarray:
+        return np.zeros(self.dim)
+
+    def initial_std(self) -> np.ndarray:
+        return np.full(self.dim, self.config.std)
+
+    def reanchored(self, z_c: np.ndarray, penalty: LatentPenalty | None = None) -> LatentSpace:
+        """The same space around a new pair's z_C (and its penalty); the policy over delta carries over."""
+        z = np.asarray(z_c, dtype=np.float64).reshape(-1)
+        if z.size != self.dim:
+            raise InputError(f"new z_C has {z.size} components, the space has {self.dim}")
+        return replace(self, z_c=z, penalty=penalty)
+
+    def to_poses(self, params: np.ndarray) -> SpaceSample:
+        delta = _as_batch(params, self.dim)
+        z = self.z_c[None, :] + delta  # (B, k), eq. (21)
+        poses = np.asarray(self.decode(z), dtype=np.float64).reshape(len(z), 7)
+        if self.penalty is None:
+            pt, pg = np.zeros(len(z)), np.zeros(len(z))
+        else:
+            pt, pg = (np.asarray(a, dtype=np.float64).reshape(len(z)) for a in self.penalty(z))
+        return SpaceSample(finalize_poses(poses, self.config.workspace), pt, pg)
+
+
+class _GrammarizerDecoding:
+    """Decodes each batch once and answers both the pose and the penalty from it."""
+
+    def __init__(self, grammarizer: Any, z_t: np.ndarray, z_g: np.ndarray) -> None:
+        self.g = grammarizer
+        self.z_t = np.asarray(z_t, dtype=np.float64).reshape(1, -1)
+        self.z_g = np.asarray(z_g, dtype=np.float64).reshape(1, -1)
+        self._key: bytes | None = None
+        self._out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _decoded(self, z_c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        z = np.ascontiguousarray(z_c, dtype=np.float32)
+        key = z.tobytes() + bytes(str(z.shape), "ascii")
+        if key != self._key:
+            d = self.g.decode(z)
+            pose = np.asarray(d.pose, dtype=np.float64)
+            pt = np.sum((np.asarray(d.z_t, dtype=np.float64) - self.z_t) ** 2, axis=1)
+            pg = np.sum((np.asarray(d.z_g, dtype=np.float64) - self.z_g) ** 2, axis=1)
+            self._key, self._out = key, (pose, pt, pg)
+        assert self._out is not None
+        return self._out
+
+    def pose(self, z_c: np.ndarray) -> np.ndarray:
+        return self._decoded(z_c)[0]
+
+    def penalties(self, z_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        _, pt, pg = self._decoded(z_c)
+        return pt, pg
+
+
+def grammarizer_callables(grammarizer: Any, z_t: np.ndarray, z_g: np.ndarray) -> tuple[PoseDecoder, LatentPenalty]:
+    """(decode, penalty) for a LatentSpace from an object whose ``decode(z_C)`` on numpy input returns
+    ``.pose`` (B, 7), ``.z_t`` (B, m_T) and ``.z_g`` (B, m_G) -- the Grammarizer does; ``z_t``, ``z_g`` are
+    the true encodings of the anchored pair. Each batch is decoded once."""
+    d = _GrammarizerDecoding(grammarizer, z_t, z_g)
+    return d.pose, d.penalties
+
+
+SPACES: dict[str, Callable[..., Any]] = {"pose": PoseSpace, "latent": LatentSpace}
+"""Search spaces by name."""
