@@ -19,6 +19,8 @@ COMMAND_MODULES = [
     "data",
     "show",
     "grasp",
+    "train",
+    "evaluate",
     "bench",
     "demo",
 ]

@@ -1,0 +1,68 @@
+"""``grammargrasp train ae1|ae2|ae3``: a thin wrapper over grammargrasp.train.train_ae1/2/3."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..errors import InputError
+
+_SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_error_deg", "latent_accuracy",
+            "target_iou", "fingertip_iou")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "train", help="train AE1 (target), AE2 (fingertip + pose) or AE3 (fusion)",
+        description="Train one autoencoder; a checkpoint is written every epoch, --resume continues it. "
+                    "AE3 needs the trained AE1 and AE2 (kept frozen). See docs/autoencoders.md.")
+    p.add_argument("model", choices=["ae1", "ae2", "ae3"])
+    p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2), HDF5")
+    p.add_argument("--fingertips", help="fingertip dataset (ae3)")
+    p.add_argument("--ae1", default="runs/ae1", help="AE1 checkpoint or run folder (ae3; default runs/ae1)")
+    p.add_argument("--ae2", default="runs/ae2", help="AE2 checkpoint or run folder (ae3; default runs/ae2)")
+    p.add_argument("--epochs", type=int, default=50, help="maximum epochs (default 50)")
+    p.add_argument("--batch-size", type=int, default=256, help="samples or pairs per step (default 256)")
+    p.add_argument("--latent", type=int, help="latent size m_T / m_G / m_C (default 32 / 48 / 32)")
+    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of init, batch order and pairing (default 0)")
+    p.add_argument("--patience", type=int, default=10, help="early-stopping patience in epochs (default 10)")
+    p.add_argument("--threads", type=int, help="torch threads (default: torch's)")
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--out", help="run folder (default runs/MODEL)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last epoch")
+    p.add_argument("--json", help="write the result as JSON here")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
+
+    common = dict(out=args.out or f"runs/{args.model}", epochs=args.epochs, batch_size=args.batch_size,
+                  latent=args.latent, lr=args.lr, seed=args.seed, patience=args.patience,
+                  threads=args.threads, device=args.device)
+    try:
+        if args.model == "ae1":
+            cfg, fn = AE1Config(data=args.data, **common), train_ae1
+        elif args.model == "ae2":
+            cfg, fn = AE2Config(data=args.data, **common), train_ae2
+        else:
+            if not args.fingertips:
+                raise InputError("train ae3 needs --fingertips (the fingertip dataset)")
+            cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=args.ae1, ae2=args.ae2,
+                                **common), train_ae3
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    res = fn(cfg, resume=args.resume)
+    why = "stopped early" if res.stopped_early else "done"
+    print(f"{res.kind}: {why} after {res.epochs_run} epochs; best epoch {res.best_epoch}, "
+          f"val loss {res.best_val_loss:.5g}")
+    shown = ", ".join(f"{k} {res.metrics[k]:.4g}" for k in _SUMMARY if k in res.metrics)
+    print(f"validation: {shown}")
+    print(f"weights: {res.checkpoint} (sidecar {res.checkpoint.with_suffix('.json').name}), log: {res.log}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"kind": res.kind, "checkpoint": str(res.checkpoint), "epochs_run": res.epochs_run,
+                       "best_epoch": res.best_epoch, "best_val_loss": res.best_val_loss,
+                       "stopped_early": res.stopped_early, **res.metrics}, f, indent=2)
+    return 0

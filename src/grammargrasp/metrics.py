@@ -1,0 +1,307 @@
+"""Reconstruction metrics of AE1, AE2, AE3 (paper section IV-B plus IoU and pose errors) and pictures.
+
+Accuracy is the paper's: the share of elements reconstructed correctly. A voxel is correct when its
+probability thresholded at 0.5 equals the input; a continuous element x is correct when
+``|x^ - x| <= tol * max(|x|, s)`` with ``tol`` = 5 % and ``s`` the element's training-split standard
+deviation (stored in the model), so values near zero (a centre of mass, a temperature) are judged
+against their spread. Quaternion elements use s = 1 (unit sphere). Mostly-empty grids inflate voxel
+accuracy, so IoU of occupied voxels is reported beside it. Keys are flat, with units in their names.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .models import FingertipAE, Grammarizer, TargetAE
+
+THRESHOLD = 0.5
+TOLERANCE = 0.05
+_PHYS = ["mass", "com_x", "com_y", "com_z", "I1", "I2", "I3", "mu"]
+
+
+class _Acc:
+    """Running sums of per-element correctness and per-sample values."""
+
+    def __init__(self) -> None:
+        self.counts: dict[str, list[float]] = {}
+        self.values: dict[str, list[np.ndarray]] = {}
+
+    def count(self, key: str, correct: torch.Tensor) -> None:
+        c = self.counts.setdefault(key, [0.0, 0.0])
+        c[0] += float(correct.sum())
+        c[1] += correct.numel()
+
+    def add(self, key: str, v: torch.Tensor) -> None:
+        self.values.setdefault(key, []).append(v.detach().cpu().double().numpy())
+
+    def share(self, *keys: str) -> float:
+        return sum(self.counts[k][0] for k in keys) / sum(self.counts[k][1] for k in keys)
+
+    def mean(self, key: str) -> float:
+        return float(np.concatenate(self.values[key]).mean())
+
+    def median(self, key: str) -> float:
+        return float(np.median(np.concatenate(self.values[key])))
+
+
+def _batches(n: int, bs: int) -> Iterator[slice]:
+    for i in range(0, n, bs):
+        yield slice(i, min(i + bs, n))
+
+
+def iou(prob: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Per-sample IoU (B,) of occupied voxels, prediction thresholded at 0.5; empty vs empty = 1."""
+    p = (prob >= THRESHOLD).flatten(1)
+    t = target.bool().flatten(1)
+    inter = (p & t).sum(1).double()
+    union = (p | t).sum(1).double()
+    return torch.where(union > 0, inter / union.clamp_min(1), torch.ones_like(union))
+
+
+def within(pred: torch.Tensor, true: torch.Tensor, scale: torch.Tensor, tol: float = TOLERANCE) -> torch.Tensor:
+    """Elementwise |pred - true| <= tol * max(|true|, scale)."""
+    return (pred - true).abs() <= tol * torch.maximum(true.abs(), scale)
+
+
+def pose_errors(pred: torch.Tensor, true: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, 7) poses -> position error in mm (B,) and rotation angle between them in degrees (B,)."""
+    mm = 1000.0 * (pred[:, :3] - true[:, :3]).double().norm(dim=1)
+    dot = (pred[:, 3:] * true[:, 3:]).double().sum(1).abs().clamp(max=1.0)
+    return mm, torch.rad2deg(2.0 * torch.acos(dot))
+
+
+def _voxels(acc: _Acc, prefix: str, prob: torch.Tensor, target: torch.Tensor) -> None:
+    acc.count(f"{prefix}voxel", (prob >= THRESHOLD) == target.bool())
+    acc.add(f"{prefix}iou", iou(prob, target))
+
+
+def _pose(acc: _Acc, prefix: str, pred: torch.Tensor, true: torch.Tensor, pos_std: torch.Tensor) -> None:
+    true = true.to(pred.dtype)
+    sign = torch.where((pred[:, 3:] * true[:, 3:]).sum(1, keepdim=True) < 0, -1.0, 1.0)
+    aligned = torch.cat([pred[:, :3], pred[:, 3:] * sign], dim=1)  # q^ with the sign nearest q
+    scale = torch.cat([pos_std, torch.ones(4, device=pred.device)])
+    acc.count(f"{prefix}pose", within(aligned, true, scale))
+    mm, deg = pose_errors(pred, true)
+    acc.add(f"{prefix}mm", mm)
+    acc.add(f"{prefix}deg", deg)
+
+
+def _vector(acc: _Acc, prefix: str, phys: torch.Tensor, env: torch.Tensor, phys_t: torch.Tensor,
+            env_t: torch.Tensor, std: torch.Tensor) -> None:
+    pred, true = torch.cat([phys, env], 1).double(), torch.cat([phys_t, env_t], 1).double()
+    acc.count(f"{prefix}vector", within(pred, true, std.double()))
+    err = (pred - true).abs()
+    rel = err / true.abs().clamp_min(1e-12)
+    for i, name in enumerate(_PHYS):
+        if not name.startswith("com"):
+            acc.add(f"{prefix}{name}_rel", rel[:, i])
+    acc.add(f"{prefix}com_mm", 1000.0 * (pred[:, 1:4] - true[:, 1:4]).norm(dim=1))
+    for i, name in enumerate(["rh", "temperature", "irradiance"]):
+        acc.add(f"{prefix}{name}", err[:, 8 + i])
+
+
+def _vector_keys(acc: _Acc, prefix: str, out: str = "") -> dict[str, float]:
+    d = {f"{out}{n}_rel_error": acc.mean(f"{prefix}{n}_rel") for n in _PHYS if not n.startswith("com")}
+    d[f"{out}com_error_mm"] = acc.mean(f"{prefix}com_mm")
+    d[f"{out}rh_error_pct"] = acc.mean(f"{prefix}rh")
+    d[f"{out}temperature_error_C"] = acc.mean(f"{prefix}temperature")
+    d[f"{out}irradiance_error_W_m2"] = acc.mean(f"{prefix}irradiance")
+    return d
+
+
+def _dev(model: torch.nn.Module, *xs: torch.Tensor) -> list[torch.Tensor]:
+    d = next(model.buffers()).device
+    return [x.to(d) for x in xs]
+
+
+@torch.no_grad()
+def evaluate_ae1(model: TargetAE, voxels: torch.Tensor, physical: torch.Tensor, environment: torch.Tensor,
+                 batch_size: int = 256) -> dict[str, float]:
+    """Reconstruction metrics of AE1 over (N, n, n, n) uint8 voxels and their vectors."""
+    model.eval()
+    acc = _Acc()
+    for s in _batches(len(voxels), batch_size):
+        v, p, e = _dev(model, voxels[s], physical[s], environment[s])
+        prob, p_hat, e_hat = model.decode(model.encode(v, p, e))
+        _voxels(acc, "", prob, v)
+        _vector(acc, "", p_hat, e_hat, p, e, model.vector_std)
+    return {"accuracy": acc.share("voxel", "vector"), "voxel_accuracy": acc.share("voxel"),
+            "iou": acc.mean("iou"), "vector_accuracy": acc.share("vector"), **_vector_keys(acc, ""),
+            "n_samples": len(voxels), "tolerance_rel": TOLERANCE}
+
+
+@torch.no_grad()
+def evaluate_ae2(model: FingertipAE, voxels: torch.Tensor, pose: torch.Tensor,
+                 batch_size: int = 256) -> dict[str, float]:
+    """Reconstruction metrics of AE2 over (N, n, n, n) uint8 fingertip voxels and (N, 7) poses."""
+    model.eval()
+    acc = _Acc()
+    for s in _batches(len(voxels), batch_size):
+        v, p = _dev(model, voxels[s], pose[s])
+        prob, p_hat = model.decode(model.encode(v, p))
+        _voxels(acc, "", prob, v)
+        _pose(acc, "", p_hat, p, model.position_std)
+    return {"accuracy": acc.share("voxel", "pose"), "voxel_accuracy": acc.share("voxel"), "iou": acc.mean("iou"),
+            "pose_accuracy": acc.share("pose"), "pose_error_mm": acc.mean("mm"),
+            "pose_error_mm_median": acc.median("mm"), "pose_error_deg": acc.mean("deg"),
+            "pose_error_deg_median": acc.median("deg"), "n_samples": len(voxels), "tolerance_rel": TOLERANCE}
+
+
+@torch.no_grad()
+def evaluate_ae3(gz: Grammarizer, target_voxels: torch.Tensor, physical: torch.Tensor,
+                 environment: torch.Tensor, fingertip_voxels: torch.Tensor, pose: torch.Tensor,
+                 batch_size: int = 256) -> dict[str, float]:
+    """Latent accuracy of AE3 on z_GT and end-to-end metrics after z_C -> AE1/AE2 decoders."""
+    gz.eval()
+    acc = _Acc()
+    m_t = gz.ae3.config.target_latent
+    for s in _batches(len(pose), batch_size):
+        tv, p, e, gv, q = _dev(gz, target_voxels[s], physical[s], environment[s], fingertip_voxels[s], pose[s])
+        z_t, z_g = gz.encode_parts(tv, p, e, gv, q)
+        z_gt = torch.cat([z_t, z_g], 1)  # (B, m_T + m_G)
+        z_hat = gz.ae3.decode(gz.ae3.encode(z_gt))
+        ok = within(z_hat, z_gt, gz.ae3.z_std)
+        acc.count("lat_t", ok[:, :m_t])
+        acc.count("lat_g", ok[:, m_t:])
+        acc.add("lat_mse", gz.ae3.normalise(z_hat).sub(gz.ae3.normalise(z_gt)).square().mean(1))
+        t_prob, p_hat, e_hat = gz.ae1.decode(z_hat[:, :m_t])
+        g_prob, q_hat = gz.ae2.decode(z_hat[:, m_t:])
+        _voxels(acc, "t_", t_prob, tv)
+        _voxels(acc, "g_", g_prob, gv)
+        _vector(acc, "t_", p_hat, e_hat, p, e, gz.ae1.vector_std)
+        _pose(acc, "", q_hat, q, gz.ae2.position_std)
+    return {"latent_accuracy": acc.share("lat_t", "lat_g"), "latent_t_accuracy": acc.share("lat_t"),
+            "latent_g_accuracy": acc.share("lat_g"), "latent_mse": acc.mean("lat_mse"),
+            "target_voxel_accuracy": acc.share("t_voxel"), "target_iou": acc.mean("t_iou"),
+            "target_vector_accuracy": acc.share("t_vector"), **_vector_keys(acc, "t_", "target_"),
+            "fingertip_voxel_accuracy": acc.share("g_voxel"), "fingertip_iou": acc.mean("g_iou"),
+            "pose_accuracy": acc.share("pose"), "pose_error_mm": acc.mean("mm"),
+            "pose_error_deg": acc.mean("deg"), "n_pairs": len(pose), "tolerance_rel": TOLERANCE}
+
+
+# --- pictures --------------------------------------------------------------------------------------
+
+
+def plot_reconstructions(rows: list[tuple[str, np.ndarray, np.ndarray, str]], path: str | Path,
+                         title: str) -> Path:
+    """One row per sample: input voxels | reconstruction (p >= 0.5), with a caption each.
+    ``rows``: (label, input (n, n, n) 0/1, reconstruction probability (n, n, n), caption)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(6.4, 3.0 * len(rows)))
+    for r, (label, x, prob, caption) in enumerate(rows):
+        for c, (vox, name, color) in enumerate([(x > 0, "input", "tab:blue"),
+                                                (prob >= THRESHOLD, "reconstruction", "tab:orange")]):
+            ax = fig.add_subplot(len(rows), 2, 2 * r + c + 1, projection="3d")
+            ax.voxels(vox, facecolors=color, edgecolor="k", linewidth=0.1)
+            n = vox.shape[0]
+            ax.set(xlim=(0, n), ylim=(0, n), zlim=(0, n), xticks=[], yticks=[], zticks=[])
+            ax.set_title(f"{label} {name}", fontsize=8)
+            if c == 1:
+                ax.text2D(0.0, -0.08, caption, transform=ax.transAxes, fontsize=6)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.1 / len(rows)))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def caption_pose(true: np.ndarray, pred: np.ndarray) -> str:
+    mm = 1000.0 * float(np.linalg.norm(pred[:3] - true[:3]))
+    deg = math.degrees(2 * math.acos(min(1.0, abs(float(np.dot(pred[3:], true[3:]))))))
+    return f"pose error {mm:.1f} mm, {deg:.1f} deg"
+
+
+def caption_iou(x: np.ndarray, prob: np.ndarray) -> str:
+    return f"IoU {float(iou(torch.from_numpy(prob[None]), torch.from_numpy(x[None]))[0]):.3f}"
+
+
+# --- a checkpoint on a dataset split ---------------------------------------------------------------
+
+
+@torch.no_grad()
+def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fingertips: str | Path | None = None,
+                        split: str = "test", plot: str | Path | None = None, plot_samples: int = 3,
+                        batch_size: int = 256) -> dict:
+    """Metrics of a saved model on a split of its dataset(s), re-made from the training config in the
+    sidecar (same split seed and fractions), optionally with a PNG of inputs beside reconstructions."""
+    from .checkpoint import load_model, read_sidecar
+    from .errors import InputError
+    from .train.data import fixed_pairs, load_fingertips, load_targets, paired, split_by_group
+
+    if split not in ("train", "val", "test", "all"):
+        raise InputError(f"split must be train, val, test or all, got {split!r}")
+    t = read_sidecar(checkpoint, kind).get("training", {})
+
+    def rows(groups: np.ndarray, what: str) -> torch.Tensor:
+        if split == "all":
+            r = np.arange(len(groups))
+        else:
+            r = split_by_group(groups, t.get("val_fraction", 0.1), t.get("test_fraction", 0.1),
+                               t.get("split_seed", 0), what)[split]
+        if len(r) == 0:
+            raise InputError(f"the {split} split of {what} is empty (test_fraction 0?); pass --split val")
+        return torch.from_numpy(r)
+
+    pics: list[tuple[str, np.ndarray, np.ndarray, str]] = []
+
+    def spread(r: torch.Tensor) -> torch.Tensor:  # plot samples spread over the split, not neighbours
+        return r[torch.from_numpy(np.unique(np.linspace(0, len(r) - 1, plot_samples).round().astype(np.int64)))]
+
+    if kind in ("ae1", "ae3"):
+        tg = load_targets(data)
+    if kind == "ae1":
+        model, _ = load_model(checkpoint, kind, {"target": tg.grid_n})
+        r = rows(tg.part_index, "parts")
+        out = evaluate_ae1(model, tg.voxels[r], tg.physical[r], tg.environment[r], batch_size)
+        if plot:
+            k = spread(r)
+            prob, phys, _ = model.decode(model.encode(tg.voxels[k], tg.physical[k], tg.environment[k]))
+            for i in range(len(k)):
+                x, p = tg.voxels[k[i]].numpy(), prob[i].numpy()
+                m, mh = float(tg.physical[k[i], 0]), float(phys[i, 0])
+                cap = f"{caption_iou(x, p)}; mass {m * 1e3:.1f} -> {mh * 1e3:.1f} g"
+                pics.append((f"sample {int(k[i])}", x, p, cap))
+    elif kind == "ae2":
+        ft = load_fingertips(data)
+        model, _ = load_model(checkpoint, kind, {"fingertip": ft.grid_n})
+        r = rows(ft.design_index, "designs")
+        out = evaluate_ae2(model, ft.voxels(r), ft.pose[r], batch_size)
+        if plot:
+            k = spread(r)
+            prob, pose = model.decode(model.encode(ft.voxels(k), ft.pose[k]))
+            for i in range(len(k)):
+                x, p = ft.voxels(k[i : i + 1])[0].numpy(), prob[i].numpy()
+                cap = f"{caption_iou(x, p)}; {caption_pose(ft.pose[k[i]].numpy(), pose[i].double().numpy())}"
+                pics.append((f"sample {int(k[i])}", x, p, cap))
+    elif kind == "ae3":
+        if fingertips is None:
+            raise InputError("evaluate ae3 needs --fingertips (the fingertip dataset)")
+        ft = load_fingertips(fingertips)
+        model, _ = load_model(checkpoint, kind, {"target": tg.grid_n, "fingertip": ft.grid_n})
+        pairs = fixed_pairs(rows(tg.part_index, "parts"), rows(ft.design_index, "designs"), t.get("seed", 0))
+        out = evaluate_ae3(model, *paired(tg, ft, pairs), batch_size=batch_size)
+        if plot:
+            tv, p, e, gv, q = paired(tg, ft, spread(pairs))
+            dec = model.decode(model.encode(tv, p, e, gv, q))
+            for i in range(len(tv)):
+                x, y = tv[i].numpy(), dec.target_voxels[i].numpy()
+                pics.append((f"pair {i} target", x, y, caption_iou(x, y)))
+                x, y = gv[i].numpy(), dec.fingertip_voxels[i].numpy()
+                cap = f"{caption_iou(x, y)}; {caption_pose(q[i].numpy(), dec.pose[i].double().numpy())}"
+                pics.append((f"pair {i} fingertip", x, y, cap))
+    else:
+        raise InputError(f"unknown model {kind!r}; expected ae1, ae2 or ae3")
+    if plot:
+        plot_reconstructions(pics, plot, f"{kind} on the {split} split: input | reconstruction")
+    return {**out, "split": split}

@@ -1,0 +1,38 @@
+"""Models of paper section III: AE1 (target), AE2 (fingertip + pose), AE3 (fusion), the Grammarizer."""
+
+from .autoencoders import (
+    N_ENVIRONMENT,
+    N_PHYSICAL,
+    N_POSE,
+    FingertipAE,
+    FingertipAEConfig,
+    FusionAE,
+    FusionAEConfig,
+    TargetAE,
+    TargetAEConfig,
+)
+from .grammarizer import Decoded, Grammarizer
+from .layers import init_parameters, quat_canonical, standardiser
+from .losses import ae1_loss, ae2_loss, ae3_loss, pose_loss, voxel_loss
+
+__all__ = [
+    "N_ENVIRONMENT",
+    "N_PHYSICAL",
+    "N_POSE",
+    "Decoded",
+    "FingertipAE",
+    "FingertipAEConfig",
+    "FusionAE",
+    "FusionAEConfig",
+    "Grammarizer",
+    "TargetAE",
+    "TargetAEConfig",
+    "ae1_loss",
+    "ae2_loss",
+    "ae3_loss",
+    "init_parameters",
+    "pose_loss",
+    "quat_canonical",
+    "standardiser",
+    "voxel_loss",
+]

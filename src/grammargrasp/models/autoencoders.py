@@ -1,0 +1,240 @@
+"""The three autoencoders of paper section III: AE1 (target), AE2 (fingertip + pose), AE3 (fusion).
+
+Public methods take and return SI units; normalisation constants (computed on the training split) are
+buffers, so they are part of the saved weights. ``decode_parts`` returns what the losses compare:
+voxel logits and normalised vectors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from .layers import VoxelDecoder, VoxelEncoder, check_grid, mlp, quat_canonical, quat_matrix_features
+
+N_PHYSICAL = 8  # [mass, com_x, com_y, com_z, I1, I2, I3, mu]
+N_ENVIRONMENT = 3  # [RH %, T degC, irradiance W/m^2]
+N_POSE = 7  # [x, y, z, qw, qx, qy, qz]
+
+
+@dataclass(frozen=True)
+class TargetAEConfig:
+    """Architecture of AE1 (stored in the checkpoint sidecar)."""
+
+    grid_n: int = 16
+    """Voxels per side of the target grid (16 or 32)."""
+    latent: int = 32
+    """m_T, size of z_T."""
+    channels: tuple[int, int, int] = (8, 32, 64)
+    """Output channels of the three Conv3d stages."""
+    hidden: int = 256
+    """Width of the fully connected layer between the CNN features and z_T (and back)."""
+    vector_hidden: int = 64
+    """Width of the MLP that decodes the physical + environment vector from z_T."""
+
+    def __post_init__(self) -> None:
+        check_grid(self.grid_n)
+        if self.latent < 1:
+            raise ValueError(f"latent must be >= 1, got {self.latent}")
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class FingertipAEConfig:
+    """Architecture of AE2: z_G = [F_G, F_p] with F_p in the last ``pose_latent`` slots."""
+
+    grid_n: int = 16
+    """Voxels per side of the fingertip grid."""
+    latent: int = 48
+    """m_G, size of z_G = [F_G, F_p]."""
+    pose_latent: int = 16
+    """Size of F_p (the pose part, fixed in the last slots of z_G)."""
+    channels: tuple[int, int, int] = (8, 32, 64)
+    """Output channels of the three Conv3d stages."""
+    hidden: int = 256
+    """Width of the fully connected layer between the CNN features and F_G (and back)."""
+    pose_hidden: int = 128
+    """Width of the fully connected pose encoder f_FC and of the pose decoder."""
+
+    def __post_init__(self) -> None:
+        check_grid(self.grid_n)
+        if not 1 <= self.pose_latent < self.latent:
+            raise ValueError(f"pose_latent must be in [1, latent), got {self.pose_latent}/{self.latent}")
+
+    @property
+    def shape_latent(self) -> int:
+        """Size of F_G."""
+        return self.latent - self.pose_latent
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class FusionAEConfig:
+    """Architecture of AE3: z_GT = [z_T, z_G] (m_T + m_G) -> z_C (m_C) -> z^_GT."""
+
+    target_latent: int = 32
+    """m_T (must equal AE1's latent)."""
+    fingertip_latent: int = 48
+    """m_G (must equal AE2's latent)."""
+    latent: int = 32
+    """m_C, size of z_C; must be < m_T + m_G."""
+    hidden: tuple[int, ...] = (128, 128)
+    """Hidden widths of the encoder MLP (the decoder mirrors them)."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.latent < self.target_latent + self.fingertip_latent:
+            raise ValueError(f"latent (m_C) must be in [1, m_T + m_G), got {self.latent}")
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def _buffers(module: nn.Module, name: str, k: int) -> None:
+    module.register_buffer(f"{name}_mean", torch.zeros(k))
+    module.register_buffer(f"{name}_std", torch.ones(k))
+
+
+class TargetAE(nn.Module):
+    """AE1. encode(voxels, physical, environment) -> z_T: CNN features -> FC(hidden) -> ReLU, then
+    concatenated with the standardised [physical, environment] vector (11) and mapped by one Linear
+    layer to z_T. Decoder: z_T -> FC -> voxel decoder (logits); z_T -> MLP -> the 11-vector."""
+
+    def __init__(self, config: TargetAEConfig) -> None:
+        super().__init__()
+        self.config = c = config
+        self.encoder = VoxelEncoder(c.grid_n, c.channels)
+        self.enc_fc = nn.Linear(self.encoder.out_dim, c.hidden)
+        self.to_latent = nn.Linear(c.hidden + N_PHYSICAL + N_ENVIRONMENT, c.latent)
+        self.from_latent = nn.Linear(c.latent, c.hidden)
+        self.decoder = VoxelDecoder(c.grid_n, c.channels, c.hidden)
+        self.vector_head = mlp([c.latent, c.vector_hidden, N_PHYSICAL + N_ENVIRONMENT])
+        _buffers(self, "vector", N_PHYSICAL + N_ENVIRONMENT)
+
+    def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        self.vector_mean.copy_(mean)
+        self.vector_std.copy_(std)
+
+    def normalise_vector(self, physical: torch.Tensor, environment: torch.Tensor) -> torch.Tensor:
+        v = torch.cat([physical, environment], dim=1).to(torch.float32)  # (B, 11)
+        return (v - self.vector_mean) / self.vector_std
+
+    def encode(self, voxels: torch.Tensor, physical: torch.Tensor, environment: torch.Tensor) -> torch.Tensor:
+        h = torch.relu(self.enc_fc(self.encoder(voxels)))  # (B, hidden)
+        v = self.normalise_vector(physical, environment)  # (B, 11)
+        return self.to_latent(torch.cat([h, v], dim=1))  # (B, m_T)
+
+    def decode_parts(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """z_T (B, m_T) -> voxel logits (B, n, n, n), standardised vector (B, 11)."""
+        logits = self.decoder(torch.relu(self.from_latent(z)))
+        return logits, self.vector_head(z)
+
+    def decode_vector(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """z_T -> physical (B, 8), environment (B, 3) in SI, without the voxel decoder."""
+        v = self.vector_head(z) * self.vector_std + self.vector_mean
+        return v[:, :N_PHYSICAL], v[:, N_PHYSICAL:]
+
+    def decode(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """z_T -> occupancy probability (B, n, n, n), physical (B, 8), environment (B, 3) in SI."""
+        logits, v = self.decode_parts(z)
+        v = v * self.vector_std + self.vector_mean
+        return torch.sigmoid(logits), v[:, :N_PHYSICAL], v[:, N_PHYSICAL:]
+
+
+class FingertipAE(nn.Module):
+    """AE2. F_G = f_CNN(G) (eq. 3), F_p = f_FC(p) (eq. 4), z_G = [F_G, F_p] (eq. 5). The voxel decoder
+    reads the F_G slots and the pose decoder the F_p slots, so the pose keeps a fixed place in z_G.
+    f_FC sees the position and the rotation matrix of q; the decoder outputs a quaternion."""
+
+    def __init__(self, config: FingertipAEConfig) -> None:
+        super().__init__()
+        self.config = c = config
+        self.encoder = VoxelEncoder(c.grid_n, c.channels)
+        self.enc_fc = mlp([self.encoder.out_dim, c.hidden, c.shape_latent])
+        self.pose_encoder = mlp([3 + 9, c.pose_hidden, c.pose_hidden, c.pose_latent])
+        self.from_latent = nn.Linear(c.shape_latent, c.hidden)
+        self.decoder = VoxelDecoder(c.grid_n, c.channels, c.hidden)
+        self.pose_decoder = mlp([c.pose_latent, c.pose_hidden, c.pose_hidden, N_POSE])
+        _buffers(self, "position", 3)
+
+    def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        self.position_mean.copy_(mean)
+        self.position_std.copy_(std)
+
+    def normalise_pose(self, pose: torch.Tensor) -> torch.Tensor:
+        """(B, 7) SI pose -> standardised position, quaternion unchanged."""
+        pose = pose.to(torch.float32)
+        return torch.cat([(pose[:, :3] - self.position_mean) / self.position_std, pose[:, 3:]], dim=1)
+
+    def pose_features(self, pose: torch.Tensor) -> torch.Tensor:
+        """(B, 7) SI pose -> (B, 12) encoder input: standardised position and the rotation matrix of q
+        (continuous, the same for q and -q)."""
+        p = self.normalise_pose(pose)
+        return torch.cat([p[:, :3], quat_matrix_features(p[:, 3:])], dim=1)
+
+    def encode(self, voxels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        f_g = self.enc_fc(self.encoder(voxels))  # (B, m_G - m_p)
+        f_p = self.pose_encoder(self.pose_features(pose))  # (B, m_p)
+        return torch.cat([f_g, f_p], dim=1)  # (B, m_G)
+
+    def decode_parts(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """z_G -> voxel logits (B, n, n, n), raw pose output (B, 7): standardised position and an
+        unnormalised quaternion."""
+        k = self.config.shape_latent
+        logits = self.decoder(torch.relu(self.from_latent(z[:, :k])))
+        return logits, self.pose_decoder(z[:, k:])
+
+    def pose_from_raw(self, raw: torch.Tensor) -> torch.Tensor:
+        """Raw pose output (B, 7) -> SI pose with a unit quaternion, w >= 0."""
+        r = raw[:, :3] * self.position_std + self.position_mean
+        return torch.cat([r, quat_canonical(raw[:, 3:])], dim=1)
+
+    def decode_pose(self, z: torch.Tensor) -> torch.Tensor:
+        """z_G (B, m_G) -> pose (B, 7); reads only the F_p slots (fast path for the explorer)."""
+        return self.pose_from_raw(self.pose_decoder(z[:, self.config.shape_latent :]))
+
+    def decode(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """z_G -> occupancy probability (B, n, n, n), pose (B, 7)."""
+        logits, raw = self.decode_parts(z)
+        return torch.sigmoid(logits), self.pose_from_raw(raw)
+
+
+class FusionAE(nn.Module):
+    """AE3. z_GT = [z_T, z_G] is standardised per element (training-split constants), encoded by an
+    MLP to z_C (eq. 9) and decoded back (eq. 13); z^_T and z^_G are the fixed slices [:m_T], [m_T:]."""
+
+    def __init__(self, config: FusionAEConfig) -> None:
+        super().__init__()
+        self.config = c = config
+        m = c.target_latent + c.fingertip_latent
+        self.encoder = mlp([m, *c.hidden, c.latent])
+        self.decoder = mlp([c.latent, *reversed(c.hidden), m])
+        _buffers(self, "z", m)
+
+    def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        self.z_mean.copy_(mean)
+        self.z_std.copy_(std)
+
+    def normalise(self, z_gt: torch.Tensor) -> torch.Tensor:
+        return (z_gt - self.z_mean) / self.z_std
+
+    def encode(self, z_gt: torch.Tensor) -> torch.Tensor:
+        """z_GT (B, m_T + m_G) -> z_C (B, m_C)."""
+        return self.encoder(self.normalise(z_gt))
+
+    def decode_normalised(self, z_c: torch.Tensor) -> torch.Tensor:
+        return self.decoder(z_c)  # (B, m_T + m_G), standardised
+
+    def decode(self, z_c: torch.Tensor) -> torch.Tensor:
+        """z_C -> z^_GT (B, m_T + m_G) in the units of AE1's and AE2's latents."""
+        return self.decode_normalised(z_c) * self.z_std + self.z_mean
+
+    def split(self, z_gt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Positional constraint (eq. 10-11): z_T is always [:m_T], z_G always [m_T:]."""
+        m_t = self.config.target_latent
+        return z_gt[:, :m_t], z_gt[:, m_t:]

@@ -1,0 +1,95 @@
+"""Training losses of AE1 (eq. 1 + vector term), AE2 (eq. 7) and AE3 (eq. 15-18).
+
+Every squared norm of the paper is taken as a mean over its elements (and over the batch), so terms of
+different sizes are comparable and the weights below mean what they say. See docs/autoencoders.md.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from .autoencoders import FingertipAE, FusionAE, TargetAE
+
+Parts = dict[str, torch.Tensor]
+
+
+def voxel_loss(logits: torch.Tensor, voxels: torch.Tensor, pos_weight: float = 1.0) -> torch.Tensor:
+    """Binary cross-entropy on logits (B, n, n, n) against 0/1 occupancy; ``pos_weight`` scales the
+    occupied cells' term (class imbalance: most cells are empty)."""
+    w = torch.tensor(pos_weight, dtype=logits.dtype, device=logits.device)
+    return F.binary_cross_entropy_with_logits(logits, voxels.to(logits.dtype), pos_weight=w)
+
+
+def pose_loss(raw: torch.Tensor, pose_n: torch.Tensor) -> torch.Tensor:
+    """||p - p^||^2 / 7 per sample, batch mean. ``raw`` (B, 7): standardised position and unnormalised
+    quaternion from the pose decoder; ``pose_n`` (B, 7): standardised position and unit quaternion.
+    The decoded quaternion is normalised and compared with the sign nearest to q (q and -q are one
+    rotation), so the loss has no discontinuity at w = 0."""
+    r_err = (raw[:, :3] - pose_n[:, :3]).square().sum(dim=1)  # (B,)
+    q_hat = raw[:, 3:] / raw[:, 3:].norm(dim=1, keepdim=True).clamp_min(1e-8)  # (B, 4)
+    q = pose_n[:, 3:]
+    q_err = torch.minimum((q - q_hat).square().sum(dim=1), (q + q_hat).square().sum(dim=1))
+    return ((r_err + q_err) / 7.0).mean()
+
+
+def ae1_loss(
+    model: TargetAE,
+    voxels: torch.Tensor,
+    physical: torch.Tensor,
+    environment: torch.Tensor,
+    *,
+    vector_weight: float = 1.0,
+    pos_weight: float = 1.0,
+) -> tuple[torch.Tensor, Parts]:
+    """L = BCE(X, X^) + vector_weight * MSE(v, v^) on the standardised [physical, environment] vector."""
+    voxels = voxels.to(torch.float32)  # (B, n, n, n), converted once for encoder and loss
+    z = model.encode(voxels, physical, environment)  # (B, m_T)
+    logits, v_hat = model.decode_parts(z)
+    l_vox = voxel_loss(logits, voxels, pos_weight)
+    l_vec = (v_hat - model.normalise_vector(physical, environment)).square().mean()
+    return l_vox + vector_weight * l_vec, {"voxel": l_vox, "vector": l_vec}
+
+
+def ae2_loss(
+    model: FingertipAE,
+    voxels: torch.Tensor,
+    pose: torch.Tensor,
+    *,
+    pose_weight: float = 1.0,
+    pos_weight: float = 1.0,
+) -> tuple[torch.Tensor, Parts]:
+    """Eq. (7): L = BCE(G, G^) + pose_weight * ||p - p^||^2 (standardised position, unit quaternion)."""
+    voxels = voxels.to(torch.float32)  # (B, n, n, n)
+    z = model.encode(voxels, pose)  # (B, m_G)
+    logits, raw = model.decode_parts(z)
+    l_vox = voxel_loss(logits, voxels, pos_weight)
+    l_pose = pose_loss(raw, model.normalise_pose(pose))
+    return l_vox + pose_weight * l_pose, {"voxel": l_vox, "pose": l_pose}
+
+
+def ae3_loss(
+    ae3: FusionAE,
+    ae2: FingertipAE,
+    z_gt: torch.Tensor,
+    pose: torch.Tensor,
+    *,
+    alpha: float = 1.0,
+    beta: float = 1.0,
+) -> tuple[torch.Tensor, Parts]:
+    """Eq. (18): L_recon + alpha (L_G + L_T) + beta L_pose, latents compared standardised.
+
+    ``z_gt`` (B, m_T + m_G) comes from the frozen AE1/AE2 encoders; L_pose decodes z^_G through the
+    frozen AE2 pose decoder (gradients flow through it into AE3 only)."""
+    m_t = ae3.config.target_latent
+    zn = ae3.normalise(z_gt)  # (B, m_T + m_G)
+    zn_hat = ae3.decode_normalised(ae3.encode(z_gt))
+    err = (zn - zn_hat).square()
+    l_recon = err.mean()  # eq. (15)
+    l_t = err[:, :m_t].mean()  # eq. (16)
+    l_g = err[:, m_t:].mean()
+    z_g_hat = (zn_hat * ae3.z_std + ae3.z_mean)[:, m_t:]  # (B, m_G), AE2 units
+    raw = ae2.pose_decoder(z_g_hat[:, ae2.config.shape_latent :])
+    l_pose = pose_loss(raw, ae2.normalise_pose(pose))  # eq. (17)
+    total = l_recon + alpha * (l_g + l_t) + beta * l_pose
+    return total, {"recon": l_recon, "latent_t": l_t, "latent_g": l_g, "pose": l_pose}

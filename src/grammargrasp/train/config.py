@@ -1,0 +1,126 @@
+"""Training configurations (frozen, one docstring per field) and the result of a run."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    """Fields shared by the three trainings."""
+
+    out: str = "runs/ae"
+    """Run folder: weights KIND.safetensors + KIND.json, last.safetensors (resume state), log.csv."""
+    epochs: int = 50
+    """Maximum number of epochs."""
+    batch_size: int = 256
+    """Samples (AE3: target-fingertip pairs) per optimiser step."""
+    latent: int | None = None
+    """Latent size (m_T, m_G or m_C); None takes the architecture's default (32, 48, 32)."""
+    lr: float = 1e-3
+    """Adam learning rate."""
+    seed: int = 0
+    """Seed of weight init, batch order and AE3 pairing (SeedSequence children)."""
+    patience: int = 10
+    """Early stopping: epochs without a lower validation loss before stopping."""
+    val_fraction: float = 0.1
+    """Share of PARTS (targets) / DESIGNS (fingertips) held out for validation."""
+    test_fraction: float = 0.1
+    """Share of parts / designs held out for testing (used by ``evaluate``, never in training)."""
+    split_seed: int = 0
+    """Seed of the part/design split; keep it equal across AE1, AE2 and AE3."""
+    threads: int | None = None
+    """torch intra-op threads; None leaves torch's default."""
+    device: str = "cpu"
+    """torch device ("cpu", "cuda")."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "patience"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not (self.lr > 0):
+            raise ValueError(f"lr must be > 0, got {self.lr}")
+        if not (0 < self.val_fraction and 0 <= self.test_fraction and self.val_fraction + self.test_fraction < 1):
+            raise ValueError("val_fraction must be > 0, test_fraction >= 0 and their sum < 1")
+
+    def to_json(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True, kw_only=True)
+class AE1Config(TrainConfig):
+    """AE1 training: target dataset -> TargetAE."""
+
+    data: str = ""
+    """Target dataset (HDF5, kind "targets")."""
+    channels: tuple[int, int, int] = (8, 32, 64)
+    """Conv3d channels of the three stages."""
+    hidden: int = 256
+    """Fully connected width between CNN features and z_T."""
+    vector_weight: float = 1.0
+    """Weight of the standardised physical + environment reconstruction term."""
+    pos_weight: float | None = None
+    """BCE weight of occupied voxels; None = sqrt(empty / occupied) on the training split."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class AE2Config(TrainConfig):
+    """AE2 training: fingertip dataset (designs + poses) -> FingertipAE."""
+
+    data: str = ""
+    """Fingertip dataset (HDF5, kind "fingertips")."""
+    pose_latent: int = 16
+    """Size of F_p, the pose slots at the end of z_G."""
+    channels: tuple[int, int, int] = (8, 32, 64)
+    """Conv3d channels of the three stages."""
+    hidden: int = 256
+    """Fully connected width between CNN features and F_G."""
+    pose_weight: float = 1.0
+    """Weight of the pose term of eq. (7)."""
+    pos_weight: float | None = None
+    """BCE weight of occupied voxels; None = sqrt(empty / occupied) on the training split."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class AE3Config(TrainConfig):
+    """AE3 training on (target, fingertip) pairs with AE1 and AE2 frozen."""
+
+    data: str = ""
+    """Target dataset (the one AE1 was trained on)."""
+    fingertips: str = ""
+    """Fingertip dataset (the one AE2 was trained on)."""
+    ae1: str = ""
+    """AE1 checkpoint (weights file or run folder)."""
+    ae2: str = ""
+    """AE2 checkpoint (weights file or run folder)."""
+    alpha: float = 1.0
+    """Weight of L_G + L_T in eq. (18)."""
+    beta: float = 1.0
+    """Weight of L_pose in eq. (18)."""
+    hidden: tuple[int, ...] = (128, 128)
+    """Encoder MLP widths (mirrored by the decoder)."""
+    pairs_per_epoch: int | None = None
+    """Pairs drawn per epoch; None = the larger of the two training splits."""
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training run produced."""
+
+    kind: str
+    """"ae1", "ae2" or "ae3"."""
+    checkpoint: Path
+    """Best weights (KIND.safetensors; sidecar beside it)."""
+    log: Path
+    """Per-epoch CSV log."""
+    epochs_run: int
+    """Last completed epoch."""
+    best_epoch: int
+    """Epoch of the lowest validation loss (the saved weights)."""
+    best_val_loss: float
+    """That loss."""
+    stopped_early: bool
+    """True when patience ran out before ``epochs``."""
+    metrics: dict = field(default_factory=dict)
+    """Validation-split metrics of the best weights (also in the sidecar)."""

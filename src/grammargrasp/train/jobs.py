@@ -1,0 +1,168 @@
+"""AE1, AE2, AE3 training jobs and the public ``train_ae1/ae2/ae3`` functions."""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from .. import checkpoint as ckpt
+from ..errors import InputError
+from ..metrics import evaluate_ae1, evaluate_ae2, evaluate_ae3
+from ..models import (
+    FingertipAE,
+    FingertipAEConfig,
+    FusionAE,
+    FusionAEConfig,
+    Grammarizer,
+    TargetAE,
+    TargetAEConfig,
+    ae1_loss,
+    ae2_loss,
+    ae3_loss,
+    init_parameters,
+    standardiser,
+)
+from .config import AE1Config, AE2Config, AE3Config, TrainConfig, TrainResult
+from .data import FingertipArrays, TargetArrays, fixed_pairs, load_fingertips, load_targets, paired, split_by_group
+from .loop import Job, fit, seeds, setup
+
+log = logging.getLogger(__name__)
+
+
+def _pos_weight(given: float | None, voxels: torch.Tensor, rows: torch.Tensor) -> float:
+    """sqrt(empty / occupied) over ``voxels[rows]``, counted in chunks (no float copy of the data)."""
+    if given is not None:
+        return float(given)
+    filled = sum(int(voxels[rows[i : i + 4096]].sum(dtype=torch.int64)) for i in range(0, len(rows), 4096))
+    occ = filled / (len(rows) * voxels[0].numel())
+    if occ <= 0.0:
+        raise InputError("the training split has no occupied voxels")
+    return math.sqrt((1.0 - occ) / occ)
+
+
+def _splits(groups: np.ndarray, cfg: TrainConfig, what: str) -> dict[str, torch.Tensor]:
+    s = split_by_group(groups, cfg.val_fraction, cfg.test_fraction, cfg.split_seed, what)
+    return {k: torch.from_numpy(v) for k, v in s.items()}
+
+
+def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torch.Generator) -> Job:
+    sp = _splits(data.part_index, cfg, "parts")
+    tr, va = sp["train"], sp["val"]
+    arch = TargetAEConfig(grid_n=data.grid_n, latent=cfg.latent or 32, channels=cfg.channels, hidden=cfg.hidden)
+    model = TargetAE(arch)
+    init_parameters(model, g_init)
+    mean, std = standardiser(torch.cat([data.physical[tr], data.environment[tr]], dim=1))
+    model.set_normalisation(mean, std)
+    model.to(dev)
+    pw = _pos_weight(cfg.pos_weight, data.voxels, tr)
+
+    def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        v, p, e = (a[rows].to(dev, non_blocking=True) for a in (data.voxels, data.physical, data.environment))
+        return ae1_loss(model, v, p, e, vector_weight=cfg.vector_weight, pos_weight=pw)
+
+    return Job("ae1", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
+                {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist()},
+                 "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()}},
+                lambda m: evaluate_ae1(m, data.voxels[va], data.physical[va], data.environment[va]))
+
+
+def _ae2_job(cfg: AE2Config, data: FingertipArrays, dev: torch.device, g_init: torch.Generator) -> Job:
+    sp = _splits(data.design_index, cfg, "designs")
+    tr, va = sp["train"], sp["val"]
+    arch = FingertipAEConfig(grid_n=data.grid_n, latent=cfg.latent or 48, pose_latent=cfg.pose_latent,
+                             channels=cfg.channels, hidden=cfg.hidden)
+    model = FingertipAE(arch)
+    init_parameters(model, g_init)
+    mean, std = standardiser(data.pose[tr, :3])
+    model.set_normalisation(mean, std)
+    model.to(dev)
+    pw = _pos_weight(cfg.pos_weight, data.design_voxels, torch.unique(data.design_index_t[tr]))
+
+    def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        v = data.voxels(rows).to(dev, non_blocking=True)
+        return ae2_loss(model, v, data.pose[rows].to(dev), pose_weight=cfg.pose_weight, pos_weight=pw)
+
+    return Job("ae2", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
+                {"normalisation": {"position_mean": mean.tolist(), "position_std": std.tolist()},
+                 "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()}},
+                lambda m: evaluate_ae2(m, data.voxels(va), data.pose[va]))
+
+
+@torch.no_grad()
+def _encode_all(fn: Callable[[torch.Tensor], torch.Tensor], n: int, dev: torch.device, bs: int = 512) -> torch.Tensor:
+    return torch.cat([fn(torch.arange(i, min(i + bs, n))).to(dev) for i in range(0, n, bs)])
+
+
+def _ae3_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: torch.device,
+             g_init: torch.Generator) -> Job:
+    ae1, side1 = ckpt.load_model(cfg.ae1, "ae1", {"target": targets.grid_n})
+    ae2, side2 = ckpt.load_model(cfg.ae2, "ae2", {"fingertip": tips.grid_n})
+    for side in (side1, side2):
+        t = side.get("training", {})
+        if (t.get("split_seed"), t.get("val_fraction"), t.get("test_fraction")) != (
+                cfg.split_seed, cfg.val_fraction, cfg.test_fraction):
+            log.warning("%s was trained with another split; AE3's held-out pairs may be seen by it", side["kind"])
+    ae1.to(dev).requires_grad_(False)
+    ae2.to(dev).requires_grad_(False)
+    st, sg = _splits(targets.part_index, cfg, "parts"), _splits(tips.design_index, cfg, "designs")
+    log.info("encoding %d targets and %d fingertip samples with the frozen AE1 / AE2", len(targets), len(tips))
+    z_t = _encode_all(lambda r: ae1.encode(*(a[r].to(dev) for a in (targets.voxels, targets.physical,
+                                                                       targets.environment))), len(targets), dev)
+    z_g = _encode_all(lambda r: ae2.encode(tips.voxels(r).to(dev), tips.pose[r].to(dev)), len(tips), dev)
+    arch = FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
+                          latent=cfg.latent or 32, hidden=cfg.hidden)
+    ae3 = FusionAE(arch)
+    init_parameters(ae3, g_init)
+    m_t, s_t = standardiser(z_t[st["train"]].cpu())
+    m_g, s_g = standardiser(z_g[sg["train"]].cpu())
+    mean, std = torch.cat([m_t, m_g]), torch.cat([s_t, s_g])
+    ae3.set_normalisation(mean, std)
+    ae3.to(dev)
+    model = Grammarizer(ae1, ae2, ae3)
+    ntr_t, ntr_g = len(st["train"]), len(sg["train"])
+    n_pairs = cfg.pairs_per_epoch or max(ntr_t, ntr_g)
+
+    def draw(_: torch.Generator, rng: np.random.Generator) -> torch.Tensor:
+        pairs = np.stack([st["train"].numpy()[rng.integers(0, ntr_t, n_pairs)],
+                          sg["train"].numpy()[rng.integers(0, ntr_g, n_pairs)]], axis=1)
+        return torch.from_numpy(pairs)  # (N, 2) rows of (target sample, fingertip sample)
+
+    def loss(pairs: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        zgt = torch.cat([z_t[pairs[:, 0]], z_g[pairs[:, 1]]], dim=1)
+        return ae3_loss(ae3, ae2, zgt, tips.pose[pairs[:, 1]].to(dev), alpha=cfg.alpha, beta=cfg.beta)
+
+    val_pairs = fixed_pairs(st["val"], sg["val"], cfg.seed)
+    return Job("ae3", model, ae3, draw, loss, val_pairs,
+                {"normalisation": {"z_mean": mean.tolist(), "z_std": std.tolist()},
+                 "ae1_sha256": side1["weights_sha256"], "ae2_sha256": side2["weights_sha256"],
+                 "split_sizes": {f"targets_{k}": len(v) for k, v in st.items()}
+                 | {f"fingertips_{k}": len(v) for k, v in sg.items()}},
+                lambda m: evaluate_ae3(m, *paired(targets, tips, val_pairs)))
+
+
+def train_ae1(config: AE1Config, resume: bool = False) -> TrainResult:
+    """Train AE1 on a target dataset; see AE1Config."""
+    dev = setup(config)
+    g_init, g_order, rng = seeds(config.seed)
+    job = _ae1_job(config, load_targets(config.data), dev, g_init)
+    return fit(job, config, g_order, rng, resume)
+
+
+def train_ae2(config: AE2Config, resume: bool = False) -> TrainResult:
+    """Train AE2 on a fingertip dataset; see AE2Config."""
+    dev = setup(config)
+    g_init, g_order, rng = seeds(config.seed)
+    job = _ae2_job(config, load_fingertips(config.data), dev, g_init)
+    return fit(job, config, g_order, rng, resume)
+
+
+def train_ae3(config: AE3Config, resume: bool = False) -> TrainResult:
+    """Train AE3 on seeded (target, fingertip) pairs with frozen AE1 / AE2; see AE3Config."""
+    dev = setup(config)
+    g_init, g_order, rng = seeds(config.seed)
+    job = _ae3_job(config, load_targets(config.data), load_fingertips(config.fingertips), dev, g_init)
+    return fit(job, config, g_order, rng, resume)
