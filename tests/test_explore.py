@@ -132,7 +132,8 @@ def test_grammarizer_adapter_decodes_once():
     class Fake:
         calls = 0
 
-        def decode(self, z):
+        def decode(self, z, voxels=True):
+            assert not voxels  # the explorer needs no voxels: their decoders are the costly part
             Fake.calls += 1
             b = len(z)
 

@@ -1,4 +1,4 @@
-"""``grammargrasp bench data|sim|train|explore``: speed benchmarks that write JSON.
+"""``grammargrasp bench data|sim|physics|train``: benchmarks that write JSON.
 
 Benchmarks measure; tests never time anything. Each benchmark prints a short table and writes its
 figures with flat, unit-named keys to ``--out``.
@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--count", type=int, default=4800, help="samples per 16^3 run (default 4800; 32^3 uses half)")
     d.add_argument("--out", type=Path, default=Path("bench_data.json"), help="JSON output")
     d.set_defaults(func=_bench_data)
-    for name in ("bench_sim", "bench_train", "bench_explore"):
+    for name in ("bench_sim", "bench_train", "bench_explore", "bench_physics"):
         try:
             module = __import__(f"grammargrasp.commands.{name}", fromlist=["register_bench"])
         except ImportError:

@@ -187,7 +187,7 @@ class _GrammarizerDecoding:
         z = np.ascontiguousarray(z_c, dtype=np.float32)
         key = z.tobytes() + bytes(str(z.shape), "ascii")
         if key != self._key:
-            d = self.g.decode(z)
+            d = self.g.decode(z, voxels=False)  # the pose and latents only: skips both voxel decoders
             pose = np.asarray(d.pose, dtype=np.float64)
             pt = np.sum((np.asarray(d.z_t, dtype=np.float64) - self.z_t) ** 2, axis=1)
             pg = np.sum((np.asarray(d.z_g, dtype=np.float64) - self.z_g) ** 2, axis=1)
