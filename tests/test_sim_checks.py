@@ -54,3 +54,57 @@ def test_same_seed_gives_the_same_figures():
         return {k: v for k, v in run_checks(tiny, seed).items() if not k.endswith(("_wall_s", "_per_s", "_ms_mean"))}
 
     assert figures(4) == figures(4)
+
+
+def test_bench_physics_ablations_quick_shows_what_each_setting_buys(tmp_path):
+    proc = run_cli("bench", "physics", "--ablations", "--quick", "--out", "a.json", cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "impratio 10" in proc.stdout and "one box per voxel" in proc.stdout
+    r = json.loads((tmp_path / "a.json").read_text())
+    from grammargrasp.sim.ablations import QUICK_ABLATIONS, AblationsConfig
+
+    assert r["ablations"] is True and r["command"].startswith("grammargrasp bench physics --ablations --quick")
+    assert r["config"] == QUICK_ABLATIONS.to_dict() != AblationsConfig().to_dict()
+    # stiff limits and a heavy armature stop a miss near the closed stop; MuJoCo's softness lets it pass
+    assert r["armature_default_miss_overshoot_mm"] < 1.0
+    assert r["armature_light_armature_miss_overshoot_mm"] > 2.0 and r["armature_soft_limits_miss_overshoot_mm"] > 2.0
+    # MuJoCo's default contacts let a 70 N squeeze sink the pads by millimetres; the stiff ones do not
+    assert r["contacts_stiff_close_hand_part_mm"] < 1.0 < r["contacts_mujoco_default_close_hand_part_mm"]
+    assert r["grid_ridged_32_boxes"] > r["grid_ridged_16_boxes"] == 1
+    assert r["voxel_merged_boxes"] == 1 and r["voxel_per_voxel_boxes"] == 8**3  # 30 mm in 3.75 mm cells
+    for imp in QUICK_ABLATIONS.impratios:
+        assert r[f"impratio_{imp:g}_poses"] == QUICK_ABLATIONS.impratio_poses
+        assert 0.8 <= r[f"impratio_{imp:g}_centred_coulomb_ratio"] <= 1.2
+    figures = {k: v for k, v in r.items() if isinstance(v, float)}
+    assert figures and all(math.isfinite(v) for v in figures.values()), figures
+
+
+def test_scene_overrides_default_to_the_simulator_and_change_only_their_setting():
+    import numpy as np
+
+    from grammargrasp.sim import Scene, box_mesh, run_episode
+    from grammargrasp.sim.ablations import VARIANTS
+    from grammargrasp.sim.scene import SceneOverrides
+
+    pose = [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    plain, hooked = Scene(box_mesh(0.04), "flat"), Scene(box_mesh(0.04), "flat", overrides=SceneOverrides())
+    assert run_episode(plain, pose) == run_episode(hooked, pose)
+    soft = Scene(box_mesh(0.04), "flat", overrides=VARIANTS["soft_limits"])
+    np.testing.assert_array_equal(soft.model.geom_solref, plain.model.geom_solref)
+    assert not np.array_equal(soft.model.jnt_solref, plain.model.jnt_solref)
+    assert Scene(box_mesh(0.04), "flat", overrides=VARIANTS["one_box_per_voxel"]).n_boxes > plain.n_boxes == 1
+
+
+def test_same_seed_gives_the_same_ablation_figures():
+    from dataclasses import replace
+
+    from grammargrasp.sim.ablations import QUICK_ABLATIONS, run_ablations
+
+    tiny = replace(QUICK_ABLATIONS, impratios=(2.0,), impratio_poses=4, armature_poses=4, contact_poses=2,
+                   grid_poses=1, voxel_edge_m=0.02)
+
+    def figures(seed: int) -> dict:  # timings aside
+        return {k: v for k, v in run_ablations(tiny, seed).items() if not k.endswith(("_s", "_ms", "_ratio"))
+                or k.endswith("coulomb_ratio")}
+
+    assert figures(2) == figures(2)

@@ -19,12 +19,13 @@ class EpisodeConfig:
     """Side of the target grid, m (DESIGN.md)."""
     fingertip_grid: int = 16
     """Voxel resolution of the fingertips (cells per side of the 0.04 m fingertip grid, as AE2 sees them;
-    32 keeps ridges and knurls that 16 flattens, at 1-3x the episode cost)."""
+    32 keeps ridges and knurls that 16 flattens, at about 3x the episode cost: `bench physics --ablations`)."""
     timestep: float = 0.002
     """Physics step, s."""
-    impratio: float = 3.0
-    """Frictional-to-normal impedance ratio (elliptic cones). 3 keeps creep under 0.1 mm per hold;
-    10 made edge squeezes eject the part at >100 rad/s in ~3 % of tilted top grasps (docs/simulator.md)."""
+    impratio: float = 2.0
+    """Frictional-to-normal impedance ratio (elliptic cones). `bench physics --ablations`: at 10 edge
+    squeezes ejected the part (> 100 rad/s) in 3.5 % of tilted top grasps, at 5 two went unstable; 1 and 2
+    were clean with the least spin and creep, and 2 keeps the cone harder (docs/simulator.md)."""
     table_friction: float = 0.4
     """Table top friction coefficient."""
     hand_friction: float = 0.5

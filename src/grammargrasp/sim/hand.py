@@ -34,9 +34,12 @@ FINGER_ARMATURE = 1.0  # kg: reflected drive inertia; keeps the pads from sinkin
 FINGER_DAMPING = 300.0  # N s/m: free closing speed = force / damping (0.23 m/s at 70 N)
 
 # stiff contacts and limits (timeconst = 2 timesteps, impedance 0.95 -> 0.99 within 0.5 mm): with
-# MuJoCo's defaults a 70 N squeeze sinks pads, plates and table contacts by millimetres
+# MuJoCo's defaults a 70 N squeeze sinks the pads 3.7 mm into the part, and tilted grasps press the part up
+# to 8 mm into the table (`grammargrasp bench physics --ablations`)
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
+MUJOCO_SOLREF = (0.02, 1.0)  # MuJoCo's own defaults (contacts and limits); only sim/ablations.py uses them
+MUJOCO_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 
 FINGERTIP_EXTENT = 0.04  # m, side of the fingertip grid (docs/formats.md)
 FINGERTIP_GRID = 16
@@ -113,8 +116,14 @@ def resolve_fingertip(spec: object, n: int = FINGERTIP_GRID) -> FingertipGeometr
 
 
 def add_hand(spec: mujoco.MjSpec, tip: FingertipGeometry, *, contype: int, conaffinity: int,
-             priority: int) -> None:
-    """Add the free-floating hand (body ``hand``), its mocap target and weld, fingers and actuators."""
+             priority: int, armature: float = FINGER_ARMATURE, limit_solref: tuple = CONTACT_SOLREF,
+             limit_solimp: tuple = CONTACT_SOLIMP, solref: tuple = CONTACT_SOLREF,
+             solimp: tuple = CONTACT_SOLIMP) -> None:
+    """Add the free-floating hand (body ``hand``), its mocap target and weld, fingers and actuators.
+
+    ``armature``, ``limit_sol*`` (finger joint limits) and ``sol*`` (hand contacts) default to the
+    simulator's settings; only the ablations (``scene.SceneOverrides``) pass others.
+    """
     world = spec.worldbody
     mocap = world.add_body(name="hand_target", mocap=True)
     mocap.add_site(name="hand_target_site", size=[0.005, 0, 0], rgba=[0, 1, 0, 0.3])
@@ -130,7 +139,7 @@ def add_hand(spec: mujoco.MjSpec, tip: FingertipGeometry, *, contype: int, conaf
     zc, zh = (FINGER_BASE_Z + z_tip) / 2, (z_tip - FINGER_BASE_Z) / 2
     hand.inertia = palm_mass / 3 * np.array([py**2 + pz**2, px**2 + pz**2, px**2 + py**2])
     common = dict(contype=contype, conaffinity=conaffinity, priority=priority, condim=3,
-                  solref=CONTACT_SOLREF, solimp=CONTACT_SOLIMP)
+                  solref=solref, solimp=solimp)
     hand.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_BOX, size=[px, py, pz],
                   pos=[0, 0, FINGER_BASE_Z - pz], rgba=[0.9, 0.9, 0.92, 1], friction=[0.5, 0.005, 0.0001],
                   **common)
@@ -142,8 +151,8 @@ def add_hand(spec: mujoco.MjSpec, tip: FingertipGeometry, *, contype: int, conaf
         finger.inertia = [2e-6, 2e-6, 1e-6]
         # joint q = this finger's pad distance from the TCP: 0 closed, FINGER_STROKE open
         finger.add_joint(name=f"finger_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, sign, 0],
-                         range=[0, FINGER_STROKE], armature=FINGER_ARMATURE, damping=FINGER_DAMPING,
-                         solref_limit=CONTACT_SOLREF, solimp_limit=CONTACT_SOLIMP)
+                         range=[0, FINGER_STROKE], armature=armature, damping=FINGER_DAMPING,
+                         solref_limit=limit_solref, solimp_limit=limit_solimp)
         finger.add_geom(name=f"finger_{side}_plate", type=mujoco.mjtGeom.mjGEOM_BOX,
                         size=[FINGER_HALF[0], FINGER_HALF[1], zh],
                         pos=[0, sign * (MOUNT_Y + FINGER_HALF[1]), zc], rgba=[0.2, 0.2, 0.22, 1],

@@ -18,7 +18,15 @@ from .. import voxels
 from ..environment import Environment
 from ..errors import InputError
 from .config import DEFAULT_CONFIG, EpisodeConfig
-from .hand import CONTACT_SOLIMP, CONTACT_SOLREF, FINGER_STROKE, FingertipGeometry, add_hand, resolve_fingertip
+from .hand import (
+    CONTACT_SOLIMP,
+    CONTACT_SOLREF,
+    FINGER_ARMATURE,
+    FINGER_STROKE,
+    FingertipGeometry,
+    add_hand,
+    resolve_fingertip,
+)
 
 PLA_DENSITY = 1240.0  # kg/m^3 (DESIGN.md)
 DEFAULT_PART_FRICTION = 0.4  # PLA, 3D printed, at the reference environment (targets.TargetConfig default)
@@ -41,6 +49,29 @@ class SimTarget:
     """Material density, kg/m^3."""
     name: str = "target"
     """Label for logs and reports."""
+
+
+@dataclass(frozen=True)
+class SceneOverrides:
+    """The override hook of :mod:`.ablations`: settings docs/simulator.md justifies, which a scene can be
+    rebuilt without to reproduce the justification. The defaults are the simulator's own; nothing else
+    passes other values."""
+
+    finger_armature: float = FINGER_ARMATURE
+    """Reflected inertia of each finger joint, kg."""
+    limit_solref: tuple[float, float] = CONTACT_SOLREF
+    """solref of the finger joint limits (timeconst s, damping ratio)."""
+    limit_solimp: tuple[float, float, float, float, float] = CONTACT_SOLIMP
+    """solimp of the finger joint limits (dmin, dmax, width m, midpoint, power)."""
+    contact_solref: tuple[float, float] = CONTACT_SOLREF
+    """solref of the part's and the hand's contacts."""
+    contact_solimp: tuple[float, float, float, float, float] = CONTACT_SOLIMP
+    """solimp of the part's and the hand's contacts."""
+    merge_target_boxes: bool = True
+    """Merge the target's voxels into few boxes (False: one collision box per voxel)."""
+
+
+DEFAULT_OVERRIDES = SceneOverrides()
 
 
 def box_mesh(size: float | tuple[float, float, float]) -> voxels.Mesh:
@@ -72,8 +103,9 @@ class Scene:
     """A compiled MuJoCo model and data for one (target, fingertip), reused across poses."""
 
     def __init__(self, target: object, fingertip: object, environment: Environment | None = None,
-                 config: EpisodeConfig = DEFAULT_CONFIG) -> None:
+                 config: EpisodeConfig = DEFAULT_CONFIG, overrides: SceneOverrides = DEFAULT_OVERRIDES) -> None:
         self.target = as_target(target)
+        self.overrides = overrides
         self.tip: FingertipGeometry = resolve_fingertip(fingertip, config.fingertip_grid)
         self.config = config
         mesh = self.target.mesh
@@ -94,7 +126,11 @@ class Scene:
         if not occ.any():
             raise InputError(f"target has no voxels at {config.grid_n}^3 over {config.extent} m: too small "
                              "or outside the grid")
-        boxes = voxels.merge_boxes(occ)
+        if overrides.merge_target_boxes:
+            boxes = voxels.merge_boxes(occ)
+        else:  # one box per voxel: [i, j, k, i + 1, j + 1, k + 1]
+            cells = np.argwhere(occ).astype(np.int64)
+            boxes = np.concatenate([cells, cells + 1], axis=1)
         self.box_centres, self.box_halves = voxels.boxes_to_metric(boxes, config.extent, config.grid_n)
         self.rest_height = float(-(self.box_centres[:, 2] - self.box_halves[:, 2]).min())
         self.model = self._compile()
@@ -133,7 +169,7 @@ class Scene:
         return len(self.box_centres)
 
     def _compile(self) -> mujoco.MjModel:
-        cfg = self.config
+        cfg, ov = self.config, self.overrides
         spec = mujoco.MjSpec()
         spec.modelname = "grammargrasp_grasp"
         opt = spec.option
@@ -161,8 +197,10 @@ class Scene:
         part.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
         for b, (c, h) in enumerate(zip(self.box_centres, self.box_halves, strict=True)):
             part.add_geom(name=f"part_{b}", type=mujoco.mjtGeom.mjGEOM_BOX, size=h, pos=c,
-                          rgba=[0.3, 0.55, 0.85, 1], condim=3, **_PART)
-        add_hand(spec, self.tip, **_HAND)
+                          rgba=[0.3, 0.55, 0.85, 1], condim=3,
+                          **{**_PART, "solref": ov.contact_solref, "solimp": ov.contact_solimp})
+        add_hand(spec, self.tip, **_HAND, armature=ov.finger_armature, limit_solref=ov.limit_solref,
+                 limit_solimp=ov.limit_solimp, solref=ov.contact_solref, solimp=ov.contact_solimp)
         try:
             return spec.compile()
         except Exception as exc:  # mujoco raises ValueError with the compiler's message
