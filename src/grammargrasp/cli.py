@@ -21,6 +21,9 @@ COMMAND_MODULES = [
     "grasp",
     "train",
     "evaluate",
+    "explore",
+    "adapt",
+    "reproduce",
     "bench",
     "demo",
 ]

@@ -1,0 +1,98 @@
+"""``grammargrasp explore``: search grasps of your part with the shipped weights, in the simulator."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..atomic import atomic_output
+
+HELP_TARGET = "DATASET.h5:INDEX, or a mesh file (STL/OBJ/PLY) with --units"
+HELP_TIP = "DATASET.h5:INDEX (a design of a fingertip dataset) or a family name such as flat, v_groove"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "explore", help="find a grasp of a part: PoWER in AE3's latent space (or the raw pose), in MuJoCo",
+        description="Encode the part, the fingertip and a top-down prior pose into z_C with the Grammarizer, "
+        "then let PoWER perturb z_C; every decoded pose is executed in MuJoCo on the true part and fingertip. "
+        "Stops when 80%% of the last 20 episodes succeed (eq. 28) or the budget is spent; prints and writes "
+        "the best grasp. Every episode is logged (OUT/episodes.jsonl); --resume continues a killed run.")
+    p.add_argument("--target", required=True, help=HELP_TARGET)
+    p.add_argument("--units", choices=("m", "cm", "mm"), default=None, help="units of a mesh file target")
+    p.add_argument("--fingertip", default="flat", help=HELP_TIP + " (default flat)")
+    p.add_argument("--weights", default=None, help="AE3 checkpoint or run folder (default: the shipped weights)")
+    p.add_argument("--space", choices=("latent", "pose"), default="latent",
+                   help="search AE3's latent space (default) or the raw pose (the paper's baseline)")
+    p.add_argument("--explorer", choices=("power", "power_paper", "cmaes"), default="power",
+                   help="episodic PoWER (default), the paper's eq. (24) update, or CMA-ES")
+    p.add_argument("--budget", type=int, default=200, help="most episodes (default 200)")
+    p.add_argument("--environment", default=None, help="rh=50,t=20,irr=0,g=9.81 (default: the target's)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--workers", type=int, default=1, help="simulator processes (default 1)")
+    p.add_argument("--out", type=Path, default=Path("runs/explore"), help="run folder (default runs/explore)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--render", type=Path, default=None, help="render the best grasp (.png or .gif)")
+    p.add_argument("--json", type=Path, default=None, help="also write the result as JSON here")
+    p.set_defaults(func=_explore)
+
+
+def explore_command(args: argparse.Namespace) -> dict:
+    """The plain function behind the command; returns the result dict."""
+    from .. import weights
+    from ..environment import Environment
+    from ..errors import InputError
+    from ..experiments import explore_part, target_sample
+    from ..fingertips import resolve_fingertip
+
+    grammarizer = None
+    grid = 16
+    if args.space == "latent":
+        grammarizer, _ = weights.load(args.weights)
+        grid = grammarizer.ae1.config.grid_n
+    sample = target_sample(args.target, args.units, grid)
+    tip = resolve_fingertip(args.fingertip)
+    env = Environment.parse(args.environment) if args.environment else None
+    log = args.out / "episodes.jsonl"
+    if log.exists() and not args.resume:
+        raise InputError(f"{args.out} already holds a run: pass --resume to continue it, or choose another --out")
+    args.out.mkdir(parents=True, exist_ok=True)
+    r = explore_part(sample, tip, grammarizer, args.space, args.explorer, args.budget, args.seed, env, log,
+                     resume=args.resume, backend="process" if args.workers > 1 else "serial", workers=args.workers)
+    result = {"target": sample.source, "fingertip": args.fingertip, "space": args.space, "explorer": args.explorer,
+              "budget": args.budget, "seed": args.seed, "episodes": r.episodes, "success_rate": r.success_rate,
+              "reached_80pct_at_episode": r.reached_at, "wall_time_s": r.wall_time_s,
+              "best_pose": [float(v) for v in r.best_pose], "best_quality": r.best_reward,
+              "best_outcome": r.best_outcome}
+    with atomic_output(args.out / "best.json") as tmp:
+        tmp.write_text(json.dumps(result, indent=2))
+    if args.json is not None:
+        with atomic_output(args.json) as tmp:
+            tmp.write_text(json.dumps(result, indent=2))
+    if args.render is not None:
+        from ..sim import Scene, SimTarget
+        from ..sim.render import render_episode
+
+        scene = Scene(SimTarget(sample.mesh, friction=float(sample.physical[7])), tip,
+                      env or Environment.from_vector(sample.environment))
+        render_episode(scene, r.best_pose, args.render)
+    return result
+
+
+def _explore(args: argparse.Namespace) -> int:
+    r = explore_command(args)
+    o = r["best_outcome"]
+    pose = ", ".join(f"{v:.4f}" for v in r["best_pose"])
+    reached = (f"80% success reached at episode {r['reached_80pct_at_episode']}" if r["reached_80pct_at_episode"]
+               else "80% success not reached")
+    print(f"{r['episodes']} episodes in {r['wall_time_s']:.1f} s ({r['space']} space, {r['explorer']}): "
+          f"{r['success_rate']:.0%} succeeded; {reached}")
+    verdict = "HELD" if o["success"] else f"FAILED ({o['failure_reason']})"
+    force = o["least_holding_force_N"]
+    print(f"best grasp: {verdict}, quality {o['quality']:.3f} at pose [{pose}]")
+    print(f"  lifted {o['lifted_height_m'] * 1000:.1f} mm, slip {o['slip_mm']:.2f} mm, rotation "
+          f"{o['rotation_deg']:.2f} deg, least holding force " + (f"{force:.2f} N" if force else "n/a"))
+    print(f"wrote {args.out / 'best.json'}, {args.out / 'episodes.jsonl'}"
+          + (f", {args.render}" if args.render else ""))
+    return 0

@@ -1,0 +1,137 @@
+"""``grammargrasp reproduce --scale quick|full``: the whole pipeline into one run folder, with report.md.
+
+Stages: the target and fingertip datasets, AE1, AE2 and AE3 (trained, then evaluated on held-out
+parts), and the adaptation experiment; then ``report.md`` puts the paper's Table I beside the measured
+figures, with the time each stage took. Every stage resumes: rerun the same command after a kill.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Sizes of one reproduction scale."""
+
+    samples: int
+    """Target samples (parts = samples x 24/140)."""
+    designs: int
+    """Fingertip designs (x 5 poses each)."""
+    epochs: tuple[int, int, int]
+    """Most epochs of AE1, AE2, AE3 (early stopping may end them sooner)."""
+    pairs: int
+    """Change pairs of each kind."""
+    seeds: int
+    """Seeds per pair."""
+    budget: int
+    """Episode cap of each adaptation phase."""
+
+
+SCALES = {
+    "quick": Scale(samples=2_800, designs=600, epochs=(6, 8, 20), pairs=3, seeds=2, budget=150),
+    "full": Scale(samples=140_000, designs=14_000, epochs=(50, 50, 100), pairs=20, seeds=5, budget=400),
+}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reproduce", help="the paper's pipeline end to end, with report.md (quick or full)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scale", choices=tuple(SCALES), default="quick",
+                   help="quick: small sizes, minutes; full: the paper's sizes, hours (default quick)")
+    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/reproduce-SCALE)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every stage (default 0)")
+    p.add_argument("--workers", type=int, default=2, help="processes for the datasets (default 2)")
+    p.set_defaults(func=_reproduce)
+
+
+def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2) -> Path:
+    """Run (or resume) every stage into ``out`` and write ``out/report.md``; returns its path."""
+    from ..commands.adapt import adapt_command
+    from ..fingertips.data import FingertipDataConfig, generate_fingertips
+    from ..metrics import evaluate_checkpoint
+    from ..report import table_one, write_text
+    from ..targets import TargetConfig, generate_targets
+    from ..train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
+
+    s = SCALES[scale_name]
+    out.mkdir(parents=True, exist_ok=True)
+    times_file = out / "stage_times.json"
+    times = json.loads(times_file.read_text()) if times_file.exists() else {}
+
+    def stage(name: str, fn) -> None:
+        if name in times:
+            print(f"[{name}] done before ({times[name]:.0f} s)")
+            return
+        print(f"[{name}] ...", flush=True)
+        t0 = time.perf_counter()
+        fn()
+        times[name] = time.perf_counter() - t0
+        write_text(times_file, json.dumps(times, indent=1))
+        print(f"[{name}] {times[name]:.0f} s", flush=True)
+
+    targets, tips = out / "targets.h5", out / "fingertips.h5"
+    parts = max(24, round(s.samples * 24 / 140))
+    stage("targets", lambda: generate_targets(targets, TargetConfig(parts=parts, samples=s.samples), seed,
+                                              workers=workers))
+    stage("fingertips", lambda: generate_fingertips(tips, FingertipDataConfig(count=s.designs), seed,
+                                                    workers=workers))
+    runs = {k: out / k for k in ("ae1", "ae2", "ae3")}
+
+    def train(kind: str, fn, cfg) -> None:
+        fn(cfg, resume=(runs[kind] / "config.json").exists())
+
+    stage("ae1", lambda: train("ae1", train_ae1, AE1Config(data=str(targets), out=str(runs["ae1"]),
+                                                           epochs=s.epochs[0], seed=seed)))
+    stage("ae2", lambda: train("ae2", train_ae2, AE2Config(data=str(tips), out=str(runs["ae2"]),
+                                                           epochs=s.epochs[1], seed=seed)))
+    stage("ae3", lambda: train("ae3", train_ae3, AE3Config(data=str(targets), fingertips=str(tips),
+                                                           ae1=str(runs["ae1"]), ae2=str(runs["ae2"]),
+                                                           out=str(runs["ae3"]), epochs=s.epochs[2], seed=seed)))
+    metrics_file = out / "ae_metrics.json"
+
+    def evaluate() -> None:
+        m = {}
+        for kind in ("ae1", "ae2", "ae3"):
+            data, fingertips = (tips, None) if kind == "ae2" else (targets, tips if kind == "ae3" else None)
+            m[kind] = evaluate_checkpoint(kind, runs[kind], data, fingertips=fingertips, split="test",
+                                          plot=out / f"{kind}_reconstructions.png")
+        write_text(metrics_file, json.dumps(m, indent=1, default=float))
+
+    stage("evaluate", evaluate)
+    adapt_args = argparse.Namespace(targets=targets, fingertips=tips, weights=str(runs["ae3"]), pairs=s.pairs,
+                                    seeds=s.seeds, budget=s.budget, window=20, threshold=0.8,
+                                    changes="gripper,target", explorer="power", presearch=24, seed=seed,
+                                    out=out / "adapt", json=None)
+    stage("adapt", lambda: adapt_command(adapt_args))
+    m = json.loads(metrics_file.read_text())
+    summary = json.loads((out / "adapt" / "summary.json").read_text())
+    ae = {"ae1_accuracy": 100 * m["ae1"]["accuracy"], "ae1_iou": m["ae1"]["iou"],
+          "ae2_accuracy": 100 * m["ae2"]["accuracy"], "ae2_iou": m["ae2"]["iou"],
+          "ae2_pose_mm": m["ae2"]["pose_error_mm"], "ae2_pose_deg": m["ae2"]["pose_error_deg"],
+          "ae3_accuracy": 100 * m["ae3"]["latent_accuracy"], "ae3_iou": m["ae3"]["target_iou"],
+          "ae3_pose_mm": m["ae3"]["pose_error_mm"], "ae3_pose_deg": m["ae3"]["pose_error_deg"]}
+    adapt_md = (out / "adapt" / "adapt.md").read_text().split("\n", 2)[2]
+    total = sum(times.values())
+    lines = [f"# grammargrasp reproduction ({scale_name})", "",
+             f"Command: `grammargrasp reproduce --scale {scale_name} --seed {seed}`; sizes: {s.samples:,} target "
+             f"samples of {parts:,} parts, {s.designs:,} fingertip designs x 5 poses, epochs {s.epochs}, "
+             f"{s.pairs} change pairs of each kind x {s.seeds} seeds, {s.budget} episodes per phase.", "",
+             "## Table I: the paper's figures beside ours", "", table_one(ae, summary), "",
+             "Accuracy is the paper's measure (share of elements within tolerance: voxels at 0.5, continuous "
+             "values within 5%); IoU and pose errors are ours (docs/autoencoders.md).", "",
+             "## Adaptation after a change", "", adapt_md.strip(), "", "![learning curves](adapt/curves.png)", "",
+             "## Time per stage (this machine)", "", "| stage | seconds |", "| --- | --- |",
+             *[f"| {k} | {v:.0f} |" for k, v in times.items()], f"| total | {total:.0f} |", ""]
+    return write_text(out / "report.md", "\n".join(lines))
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    out = args.out or Path(f"runs/reproduce-{args.scale}")
+    report = reproduce(args.scale, out, args.seed, args.workers)
+    print(f"wrote {report}")
+    return 0

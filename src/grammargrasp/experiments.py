@@ -1,0 +1,409 @@
+"""The adaptation experiment on the real simulator: tasks, feasible change pairs, the two agents.
+
+A *task* is a (target sample, fingertip design) pair from the two datasets. :class:`TaskWorld`
+loads each task's true geometry once, runs its grasps in MuJoCo under the environment stored with
+the target sample, and encodes it through the Grammarizer for the latent agent. Both agents start
+from the same prior pose, a top-down grasp through the part's centre of mass (known from the
+physical vector); the latent agent explores a perturbation of ``z_C = E(target, fingertip, p0)``,
+the pose agent the raw pose ``[r, q]`` (the paper's "observable environment").
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import atomic_output
+from .environment import Environment
+from .errors import InputError
+from .explore import (
+    Agent,
+    ChangePair,
+    LatentSpace,
+    PoseSpace,
+    PoseSpaceConfig,
+    grammarizer_callables,
+)
+from .fingertips import Fingertip, load_fingertip
+from .io import TargetSample, read_target
+from .rotations import canonical, quat_multiply
+from .sim import GraspEvaluator, SimTarget
+
+log = logging.getLogger(__name__)
+
+TOP_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # TCP +z (approach) pointing down the world z axis
+
+
+@dataclass(frozen=True)
+class Task:
+    """One grasping task: a target sample and a fingertip design, by dataset index."""
+
+    target: int
+    """Sample index in the target dataset."""
+    fingertip: int
+    """Design index in the fingertip dataset."""
+
+
+def start_pose(sample: TargetSample) -> np.ndarray:
+    """The prior pose both agents start from: top-down, TCP at the part's centre of mass."""
+    return np.concatenate([sample.physical[1:4], TOP_DOWN])
+
+
+def perturbed_poses(p0: np.ndarray, n: int, rng: np.random.Generator, position_std: float = 0.01,
+                    max_tilt: float = np.deg2rad(20)) -> np.ndarray:
+    """(n, 7) poses around ``p0``: Gaussian shift, a yaw uniform about the approach axis, a small tilt."""
+    yaw = rng.uniform(0, 2 * np.pi, n)
+    tilt = rng.uniform(0, max_tilt, n)
+    axis_angle = rng.uniform(0, 2 * np.pi, n)
+    q_yaw = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], 1)  # about TCP z
+    q_tilt = np.stack([np.cos(tilt / 2), np.sin(tilt / 2) * np.cos(axis_angle), np.sin(tilt / 2) * np.sin(axis_angle),
+                       0 * tilt], 1)
+    q = canonical(quat_multiply(quat_multiply(np.broadcast_to(p0[3:], (n, 4)), q_tilt), q_yaw))
+    return np.concatenate([p0[:3] + rng.normal(0, position_std, (n, 3)), q], axis=1)
+
+
+class TaskWorld:
+    """Loads, simulates and encodes tasks; caches what is costly (geometry, compiled scenes, z_C)."""
+
+    def __init__(self, targets: str | Path, fingertips: str | Path, grammarizer=None, backend: str = "serial",
+                 workers: int = 1, episode_config=None, max_scenes: int = 2) -> None:
+        self.targets_path, self.fingertips_path = str(targets), str(fingertips)
+        self.grammarizer = grammarizer
+        self.backend, self.workers, self.episode_config = backend, workers, episode_config
+        self.max_scenes = max_scenes
+        self._targets: dict[int, TargetSample] = {}
+        self._tips: dict[int, Fingertip] = {}
+        self._scenes: OrderedDict[Task, GraspEvaluator] = OrderedDict()
+        self._codes: dict[Task, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def target(self, i: int) -> TargetSample:
+        if i not in self._targets:
+            self._targets[i] = read_target(self.targets_path, i)
+        return self._targets[i]
+
+    def fingertip(self, j: int) -> Fingertip:
+        if j not in self._tips:
+            self._tips[j] = load_fingertip(self.fingertips_path, j)
+        return self._tips[j]
+
+    def environment(self, task: Task) -> Environment:
+        """The environment stored with the target sample, at Earth gravity."""
+        return Environment.from_vector(self.target(task.target).environment)
+
+    def evaluator(self, task: Task) -> GraspEvaluator:
+        if task in self._scenes:
+            self._scenes.move_to_end(task)
+            return self._scenes[task]
+        while len(self._scenes) >= self.max_scenes:
+            _, old = self._scenes.popitem(last=False)
+            old.close()
+        s = self.target(task.target)
+        kw = {} if self.episode_config is None else {"config": self.episode_config}
+        ev = GraspEvaluator(SimTarget(s.mesh, friction=float(s.physical[7])), self.fingertip(task.fingertip),
+                            self.environment(task), backend=self.backend, workers=self.workers, **kw)
+        self._scenes[task] = ev
+        return ev
+
+    def objective(self, task: Task) -> Callable[[np.ndarray], list]:
+        """Poses (B, 7) -> outcomes, on the task's true target and fingertip."""
+        return lambda poses: self.evaluator(task).evaluate(poses)
+
+    def start_pose(self, task: Task) -> np.ndarray:
+        return start_pose(self.target(task.target))
+
+    def encode(self, task: Task) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(z_C, z_T, z_G) of the task with the prior pose p0."""
+        if self.grammarizer is None:
+            raise InputError("the latent agent needs autoencoder weights: pass --weights or train them first")
+        if task not in self._codes:
+            s, tip = self.target(task.target), self.fingertip(task.fingertip)
+            g = self.grammarizer
+            n_tip = g.ae2.config.grid_n
+            args = (s.voxels[None].astype(np.uint8), s.physical[None], s.environment[None],
+                    tip.voxels(n_tip)[None].astype(np.uint8), self.start_pose(task)[None])
+            z_c = np.asarray(g.encode(*args), dtype=np.float64)[0]
+            z_t, z_g = (np.asarray(a, dtype=np.float64)[0] for a in g.encode_parts(*args))
+            self._codes[task] = (z_c, z_t, z_g)
+        return self._codes[task]
+
+    def latent_space(self, task: Task) -> LatentSpace:
+        z_c, z_t, z_g = self.encode(task)
+        decode, penalty = grammarizer_callables(self.grammarizer, z_t, z_g)
+        return LatentSpace(z_c=z_c, decode=decode, penalty=penalty)
+
+    def pose_space(self, task: Task) -> PoseSpace:
+        return PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in self.start_pose(task))))
+
+    def presearch(self, task: Task, n: int, rng: np.random.Generator) -> float:
+        """Success rate of ``n`` poses scattered around the prior pose: > 0 means the task is feasible."""
+        outcomes = self.evaluator(task).evaluate(perturbed_poses(self.start_pose(task), n, rng))
+        return float(np.mean([o.success for o in outcomes]))
+
+    def close(self) -> None:
+        for ev in self._scenes.values():
+            ev.close()
+        self._scenes.clear()
+
+    def __enter__(self) -> TaskWorld:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Generator, n_targets: int,
+                   n_fingertips: int, presearch: int = 24, max_tries: int | None = None) -> list[ChangePair]:
+    """``count`` change pairs of ``kind`` whose two tasks both have a grasp the pre-search found.
+
+    Gripper change: one target, two fingertip designs. Target change: one design, two targets.
+    Tasks whose pre-search found no grasp are skipped (and counted in the log), never used.
+    """
+    if count <= 0:
+        return []
+    tries, pairs, seen, rejected = 0, [], set(), 0
+    max_tries = max_tries or 20 * count
+    feasible: dict[Task, bool] = {}
+
+    def ok(task: Task) -> bool:
+        if task not in feasible:
+            feasible[task] = world.presearch(task, presearch, rng) > 0
+        return feasible[task]
+
+    while len(pairs) < count and tries < max_tries:
+        tries += 1
+        if kind == "gripper":
+            t = int(rng.integers(n_targets))
+            g1, g2 = (int(v) for v in rng.choice(n_fingertips, 2, replace=False))
+            a, b = Task(t, g1), Task(t, g2)
+        else:
+            g = int(rng.integers(n_fingertips))
+            t1, t2 = (int(v) for v in rng.choice(n_targets, 2, replace=False))
+            a, b = Task(t1, g), Task(t2, g)
+        if (a, b) in seen:
+            continue
+        seen.add((a, b))
+        if ok(a) and ok(b):
+            pairs.append(ChangePair(f"{kind}{len(pairs)}:T{a.target}G{a.fingertip}-T{b.target}G{b.fingertip}",
+                                    kind, a, b))
+        else:
+            rejected += 1
+    log.info("%s pairs: %d feasible of %d tried (%d rejected by the pre-search)", kind, len(pairs), tries, rejected)
+    if len(pairs) < count:
+        raise InputError(f"only {len(pairs)} of {count} {kind}-change pairs with feasible grasps were found in "
+                         f"{tries} tries: use more targets/fingertips or fewer pairs")
+    return pairs
+
+
+def make_agents(world: TaskWorld, explorer: str = "power", baseline_only: bool = False) -> list[Agent]:
+    """The latent agent (AE3's z_C) and the pose agent (raw [r, q]), with the same explorer."""
+    agents = [Agent("pose", world.pose_space, explorer)]
+    if not baseline_only:
+        agents.insert(0, Agent("latent", world.latent_space, explorer))
+    return agents
+
+
+# --- one part, one fingertip: what `grammargrasp explore` runs -----------------------------------
+
+HAND_OPENING = 0.080  # m, 2 x 40 mm stroke
+
+
+def min_width(mesh) -> float:
+    """Smallest width of the part over the directions of its face normals and 2,000 more: the narrowest way
+    the jaws could take it (a convex solid's least width lies along a face normal or between edges)."""
+    n = 2000
+    i = np.arange(n) + 0.5
+    phi, cos_t = np.pi * (1 + 5**0.5) * i, 1 - i / n  # a Fibonacci half-sphere
+    fib = np.stack([np.cos(phi) * np.sqrt(1 - cos_t**2), np.sin(phi) * np.sqrt(1 - cos_t**2), cos_t], 1)
+    tri = mesh.vertices[mesh.faces]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normals = normals[np.linalg.norm(normals, axis=1) > 0]
+    normals = np.unique(np.round(normals / np.linalg.norm(normals, axis=1, keepdims=True), 6), axis=0)[:4000]
+    d = np.vstack([fib, normals])
+    proj = mesh.vertices @ d.T  # (V, D)
+    return float((proj.max(0) - proj.min(0)).min())
+
+
+def check_graspable(sample: TargetSample) -> None:
+    """Refuse, before any search, a part that the Franka hand cannot open around in any direction."""
+    w = min_width(sample.mesh)
+    if w > HAND_OPENING:
+        raise InputError(f"{sample.source}: the part is at least {w * 1000:.1f} mm wide in every direction; the "
+                         f"Franka hand opens {HAND_OPENING * 1000:.0f} mm: no grasp exists")
+
+
+@dataclass(frozen=True)
+class ExploreResult:
+    """What a single-part exploration found."""
+
+    best_pose: np.ndarray
+    """Pose of the highest-reward episode [x, y, z, qw, qx, qy, qz]."""
+    best_outcome: dict
+    """Its GraspOutcome, as a dict."""
+    best_reward: float
+    """Its grasp quality in [0, 1] (the best episode is the one of highest quality)."""
+    episodes: int
+    """Episodes run."""
+    success_rate: float
+    """Share of successful episodes."""
+    reached_at: int | None
+    """Episode at which eq. (28) first held; None if never."""
+    wall_time_s: float
+    """Wall time of the search."""
+
+
+def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space: str = "latent",
+                 explorer: str = "power", budget: int = 200, seed: int = 0, environment: Environment | None = None,
+                 log_path: str | Path | None = None, resume: bool = False, backend: str = "serial",
+                 workers: int = 1, stop=None, progress: bool = True) -> ExploreResult:
+    """Search grasps of one part with one fingertip; every episode runs in MuJoCo on the true geometry."""
+    from .explore import make_explorer, run
+
+    if budget <= 0:
+        raise InputError(f"--budget must be positive, got {budget}")
+    check_graspable(sample)
+    env = environment or Environment.from_vector(sample.environment)
+    p0 = start_pose(sample)
+    if space == "latent":
+        if grammarizer is None:
+            raise InputError("the latent space needs autoencoder weights (--weights)")
+        n_t, n_g = grammarizer.ae1.config.grid_n, grammarizer.ae2.config.grid_n
+        if sample.voxels.shape[0] != n_t:
+            raise InputError(f"the weights are for a {n_t}^3 target grid, the part is voxelized at "
+                             f"{sample.voxels.shape[0]}^3: import it with --grid {n_t}")
+        args = (sample.voxels[None].astype(np.uint8), sample.physical[None], env.vector[None],
+                fingertip.voxels(n_g)[None].astype(np.uint8), p0[None])
+        z_c = np.asarray(grammarizer.encode(*args), dtype=np.float64)[0]
+        z_t, z_g = (np.asarray(a, dtype=np.float64)[0] for a in grammarizer.encode_parts(*args))
+        decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
+        search = LatentSpace(z_c=z_c, decode=decode, penalty=penalty)
+    elif space == "pose":
+        search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
+    else:
+        raise InputError(f"unknown space {space!r}: use latent or pose")
+    target = SimTarget(sample.mesh, friction=float(sample.physical[7]))
+    seen: list[tuple[float, list, dict]] = []  # (quality, pose, outcome) of this process's episodes
+
+    with GraspEvaluator(target, fingertip, env, backend=backend, workers=workers) as ev:
+        def objective(poses: np.ndarray) -> list:
+            outcomes = ev.evaluate(poses)
+            seen.extend((o.quality, list(map(float, p)), o.to_dict()) for p, o in zip(poses, outcomes, strict=True))
+            return outcomes
+
+        kw = {} if stop is None else {"stop": stop}
+        result = run(objective, search, make_explorer(explorer, search), budget, seed, log_path, resume=resume,
+                     progress=progress, **kw)
+    if log_path is not None:  # the log holds every episode, also those before a resume
+        seen = [(e["outcome"]["quality"], e["pose"], e["outcome"]) for e in map(json.loads,
+                Path(log_path).read_text().splitlines())]
+    quality, pose, outcome = max(seen, key=lambda e: e[0])  # the first of the best
+    return ExploreResult(best_pose=np.array(pose), best_outcome=outcome, best_reward=float(quality),
+                         episodes=result.episodes, success_rate=float(np.mean(result.successes)) if result.successes
+                         else 0.0, reached_at=result.reached_at, wall_time_s=result.wall_time_s)
+
+
+def target_sample(spec: str, units: str | None = None, grid: int = 16) -> TargetSample:
+    """A target from ``DATASET.h5:INDEX`` or a mesh file (imported at ``grid``^3, lab environment)."""
+    from .io import parse_dataset_ref
+    from .userparts import import_mesh
+
+    ref = parse_dataset_ref(spec)
+    if ref is not None:
+        return read_target(*ref)
+    part = import_mesh(spec, units, grid=grid)
+    return TargetSample(voxels=part.voxels.astype(bool), physical=part.physical, environment=part.environment,
+                        mesh=part.mesh, label=-1, source=spec)
+
+
+# --- the whole adaptation experiment, resumable run by run -----------------------------------------
+
+
+@dataclass(frozen=True)
+class AdaptExperiment:
+    """Settings of one adaptation experiment (`grammargrasp adapt`)."""
+
+    pairs_per_kind: int = 20
+    """Change pairs of each kind (gripper change, target change); the paper's scale is >= 20."""
+    seeds: int = 5
+    """Seeds per pair."""
+    budget: int = 400
+    """Episode cap of each phase; runs that reach it are censored."""
+    window: int = 20
+    """M of eq. (28): the success rate is taken over the last M episodes."""
+    threshold: float = 0.8
+    """R_success of eq. (28)."""
+    presearch: int = 24
+    """Poses tried around the prior pose to call a task feasible."""
+    explorer: str = "power"
+    """Explorer of both agents."""
+    kinds: tuple[str, ...] = ("gripper", "target")
+    """Which changes to run."""
+    seed: int = 0
+    """Seed of the pair selection (runs use seeds 0..seeds-1)."""
+
+
+def run_experiment(world: TaskWorld, config: AdaptExperiment, out: Path, n_targets: int, n_fingertips: int,
+                   progress: bool = True) -> list:
+    """Select feasible pairs (kept in OUT/pairs.json), run every (pair, seed, agent) not yet in
+    OUT/records.jsonl, appending each as it finishes, and return all records."""
+    from tqdm import tqdm
+
+    from .explore import AdaptConfig, StopConfig, run_adaptation
+    from .explore.adapt import AdaptRecord
+
+    out.mkdir(parents=True, exist_ok=True)
+    pairs_file = out / "pairs.json"
+    settings = json.dumps({**_asdict(config), "targets": world.targets_path, "fingertips": world.fingertips_path},
+                          sort_keys=True)
+    if pairs_file.exists():
+        saved = json.loads(pairs_file.read_text())
+        if saved["settings"] != settings:
+            raise InputError(f"{out} holds an experiment with other settings: use another --out, or the same "
+                             "settings to resume")
+        pairs = [ChangePair(p["name"], p["kind"], Task(*p["before"]), Task(*p["after"])) for p in saved["pairs"]]
+    else:
+        rng = np.random.default_rng(np.random.SeedSequence(config.seed))
+        pairs = [p for kind in config.kinds for p in feasible_pairs(world, kind, config.pairs_per_kind, rng,
+                                                                     n_targets, n_fingertips, config.presearch)]
+        with atomic_output(pairs_file) as tmp:
+            tmp.write_text(json.dumps({"settings": settings, "pairs": [
+                {"name": p.name, "kind": p.kind, "before": [p.before.target, p.before.fingertip],
+                 "after": [p.after.target, p.after.fingertip]} for p in pairs]}, indent=1))
+    records_file = out / "records.jsonl"
+    done = {}
+    if records_file.exists():
+        for line in records_file.read_text().splitlines():
+            try:
+                r = AdaptRecord.from_dict(json.loads(line))
+            except (ValueError, KeyError, TypeError):
+                break  # a line cut by a kill: it and what follows are redone
+            done[(r.agent, r.pair, r.seed)] = r
+        _rewrite(records_file, list(done.values()))
+    adapt = AdaptConfig(phase1_budget=config.budget, phase2_budget=config.budget,
+                        stop=StopConfig(window=config.window, threshold=config.threshold))
+    agents = make_agents(world, config.explorer)
+    jobs = [(i, p, s, a) for i, p in enumerate(pairs) for s in range(config.seeds) for a in agents]
+    todo = [j for j in jobs if (j[3].name, j[1].name, j[2]) not in done]
+    for i, p, s, a in tqdm(todo, desc="adapt", unit="run", disable=not progress, initial=len(jobs) - len(todo),
+                           total=len(jobs)):
+        rec = run_adaptation(p, i, a, world.objective, s, adapt, log_dir=out / "episodes")
+        done[(a.name, p.name, s)] = rec
+        with open(records_file, "a") as f:
+            f.write(json.dumps(rec.to_dict(), sort_keys=True) + "\n")
+    return [done[(a.name, p.name, s)] for _, p, s, a in jobs]
+
+
+def _asdict(config) -> dict:
+    import dataclasses
+
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
+
+
+def _rewrite(path: Path, records: list) -> None:
+    with atomic_output(path) as tmp:
+        tmp.write_text("".join(json.dumps(r.to_dict(), sort_keys=True) + "\n" for r in records))
