@@ -127,3 +127,16 @@ def test_adapt_command_writes_records_summary_and_curves_and_resumes(files, tmp_
     assert again.returncode == 0 and (tmp_path / "a" / "records.jsonl").read_text() == records
     other = run_cli(*args[:-2], "--budget", "16", "--out", str(tmp_path / "a"))
     assert other.returncode == 2 and "other settings" in other.stderr
+
+
+def test_latent_noise_is_matched_to_the_pose_agents_in_pose_space():
+    from grammargrasp.experiments import matched_latent_std
+
+    a = np.random.default_rng(3).normal(0, 0.05, (7, 5))  # a linear decoder: 5 latents -> 7 pose numbers
+
+    def decode(z):
+        return z @ a.T
+
+    s = matched_latent_std(decode, np.zeros(5))
+    e = np.random.default_rng(0).standard_normal((64, 5))
+    assert decode(s * e)[:, :3].std(axis=0).mean() == pytest.approx(0.01, rel=1e-3)

@@ -26,6 +26,7 @@ from .explore import (
     Agent,
     ChangePair,
     LatentSpace,
+    LatentSpaceConfig,
     PoseSpace,
     PoseSpaceConfig,
     grammarizer_callables,
@@ -135,7 +136,8 @@ class TaskWorld:
     def latent_space(self, task: Task) -> LatentSpace:
         z_c, z_t, z_g = self.encode(task)
         decode, penalty = grammarizer_callables(self.grammarizer, z_t, z_g)
-        return LatentSpace(z_c=z_c, decode=decode, penalty=penalty)
+        std = matched_latent_std(decode, z_c)
+        return LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=std))
 
     def pose_space(self, task: Task) -> PoseSpace:
         return PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in self.start_pose(task))))
@@ -155,6 +157,28 @@ class TaskWorld:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def matched_latent_std(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarray,
+                       position_std: float = PoseSpaceConfig().position_std, draws: int = 64) -> float:
+    """The latent exploration std whose decoded poses spread as far as the pose agent's initial policy.
+
+    Both agents must start with the same exploration in pose space, or the comparison measures their noise
+    settings: with fixed normal draws E, find s such that the decoded positions of z_C + s E have a std
+    (mean over x, y, z) equal to ``position_std``, by bisection on log s.
+    """
+    e = np.random.default_rng(0).standard_normal((draws, len(z_c)))
+
+    def spread(s: float) -> float:
+        return float(np.asarray(decode(z_c[None] + s * e))[:, :3].std(axis=0).mean())
+
+    lo, hi = 1e-3, 1e2
+    if spread(hi) < position_std:
+        return hi
+    for _ in range(30):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if spread(mid) < position_std else (lo, mid)
+    return float(np.sqrt(lo * hi))
 
 
 def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Generator, n_targets: int,
@@ -281,7 +305,8 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
         z_c = np.asarray(grammarizer.encode(*args), dtype=np.float64)[0]
         z_t, z_g = (np.asarray(a, dtype=np.float64)[0] for a in grammarizer.encode_parts(*args))
         decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
-        search = LatentSpace(z_c=z_c, decode=decode, penalty=penalty)
+        search = LatentSpace(z_c=z_c, decode=decode, penalty=penalty,
+                             config=LatentSpaceConfig(std=matched_latent_std(decode, z_c)))
     elif space == "pose":
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
     else:

@@ -14,6 +14,10 @@ def _f(v, fmt: str = "{:.1f}") -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
 
 
+def _pct(v) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v * 100:.1f}%"
+
+
 def adaptation_table(summary: dict, baseline: str = "pose", candidate: str = "latent") -> str:
     """Markdown: per agent and change kind, episodes to 80% before and after the change, and the improvement."""
     rows = ["| agent | change | runs | phase 1 episodes (mean) | phase 2 episodes (mean) | phase 2 censored | "
@@ -31,10 +35,10 @@ def adaptation_table(summary: dict, baseline: str = "pose", candidate: str = "la
     for key, v in summary["improvement"].items():
         if not key.endswith("phase2"):
             continue
-        rows.append(f"| {key.split('/')[0]} | {_f(v['improvement'] * 100)}% | [{_f(v['ci95_low'] * 100)}, "
-                    f"{_f(v['ci95_high'] * 100)}]% | {v['units_both_reached']} | "
-                    f"{_f(v['improvement_censored_as_cap'] * 100)}% | [{_f(v['ci95_low_censored_as_cap'] * 100)}, "
-                    f"{_f(v['ci95_high_censored_as_cap'] * 100)}]% |")
+        rows.append(f"| {key.split('/')[0]} | {_pct(v['improvement'])} | [{_pct(v['ci95_low'])}, "
+                    f"{_pct(v['ci95_high'])}] | {v['units_both_reached']} | "
+                    f"{_pct(v['improvement_censored_as_cap'])} | [{_pct(v['ci95_low_censored_as_cap'])}, "
+                    f"{_pct(v['ci95_high_censored_as_cap'])}] |")
     return "\n".join(rows)
 
 
@@ -51,8 +55,8 @@ def table_one(ae: dict, summary: dict | None) -> str:
             f"| AE3 | {PAPER['ae3_accuracy']}% | {_f(ae.get('ae3_accuracy'), '{:.2f}')}% | end-to-end IoU "
             f"{_f(ae.get('ae3_iou'), '{:.3f}')}, {_f(ae.get('ae3_pose_mm'))} mm, {_f(ae.get('ae3_pose_deg'))} deg | "
             "latent reconstruction |",
-            f"| RL agent | {PAPER['rl_improvement']}% faster | {_f(imp.get('improvement', float('nan')) * 100)}% "
-            f"[{_f(imp.get('ci95_low', float('nan')) * 100)}, {_f(imp.get('ci95_high', float('nan')) * 100)}] | "
+            f"| RL agent | {PAPER['rl_improvement']}% faster | {_pct(imp.get('improvement'))} "
+            f"[{_pct(imp.get('ci95_low'))}, {_pct(imp.get('ci95_high'))}] | "
             f"{imp.get('units_both_reached', 0)} paired runs | episodes to 80% after a change, latent vs pose |"]
     return "\n".join(rows)
 
