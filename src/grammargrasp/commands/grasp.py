@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..atomic import atomic_output
 from ..environment import Environment
 from ..errors import InputError
 
@@ -75,7 +76,8 @@ def grasp(target: str, fingertip: str, pose: str, environment: str | None = None
               "pad_friction": scene.pad_friction, **env.to_dict(), **outcome.to_dict()}
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(result, indent=2))
+        with atomic_output(json_path) as tmp:
+            tmp.write_text(json.dumps(result, indent=2))
     return result
 
 
