@@ -137,6 +137,9 @@ def test_latent_noise_is_matched_to_the_pose_agents_in_pose_space():
     def decode(z):
         return z @ a.T
 
-    s = matched_latent_std(decode, np.zeros(5))
+    z = np.array([0.0, 0.0, 0.0, 20.0, 0.0])  # decodes to a quaternion near (1, 0, 0, 0) x 20 * a[3:, 3]
+    s = matched_latent_std(decode, z)
     e = np.random.default_rng(0).standard_normal((64, 5))
-    assert decode(s * e)[:, :3].std(axis=0).mean() == pytest.approx(0.01, rel=1e-3)
+    p = decode(z + s * e)
+    pos, quat = p[:, :3].std(axis=0).mean() / 0.01, p[:, 3:].std(axis=0).mean() / 0.1
+    assert max(pos, quat) == pytest.approx(1.0, rel=1e-3)  # the tighter of the two limits binds

@@ -135,6 +135,7 @@ class TaskWorld:
 
     def latent_space(self, task: Task) -> LatentSpace:
         z_c, z_t, z_g = self.encode(task)
+        z_c = pose_anchor(self.grammarizer, z_c, self.start_pose(task))
         decode, penalty = grammarizer_callables(self.grammarizer, z_t, z_g)
         std = matched_latent_std(decode, z_c)
         return LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=std))
@@ -159,25 +160,55 @@ class TaskWorld:
         self.close()
 
 
+def pose_anchor(grammarizer, z_c: np.ndarray, p0: np.ndarray, steps: int = 300, lr: float = 0.05) -> np.ndarray:
+    """z_C moved so that it decodes to the prior pose p0: the paper's pose-integrity constraint.
+
+    AE3 + AE2 reconstruct a pose with an error of millimetres and degrees, so the encoded z_C decodes
+    near, not at, p0; without this the latent agent would start from a worse pose than the pose agent.
+    Adam on delta minimises |r^ - r0|^2 / (1 cm)^2 + (1 - <q^, q0>^2) through the frozen decoders
+    (deterministic: fixed steps, no noise). Returns the corrected anchor z_C + delta.
+    """
+    import torch
+
+    z = torch.tensor(np.asarray(z_c, dtype=np.float32))[None]
+    r0 = torch.tensor(np.asarray(p0[:3], dtype=np.float32))[None]
+    q0 = torch.tensor(np.asarray(p0[3:], dtype=np.float32))[None]
+    delta = torch.zeros_like(z, requires_grad=True)
+    opt = torch.optim.Adam([delta], lr=lr)
+    g = grammarizer
+    for _ in range(steps):
+        opt.zero_grad()
+        _, z_g = g.ae3.split(g.ae3.decode(z + delta))
+        pose = g.ae2.decode_pose(z_g)  # (1, 7), unit quaternion
+        loss = ((pose[:, :3] - r0) ** 2).sum() / 1e-4 + (1 - (pose[:, 3:] * q0).sum() ** 2)
+        loss.backward()
+        opt.step()
+    return (z + delta).detach().numpy()[0].astype(np.float64)
+
+
 def matched_latent_std(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarray,
-                       position_std: float = PoseSpaceConfig().position_std, draws: int = 64) -> float:
-    """The latent exploration std whose decoded poses spread as far as the pose agent's initial policy.
+                       position_std: float = PoseSpaceConfig().position_std,
+                       quaternion_std: float = PoseSpaceConfig().quaternion_std, draws: int = 64) -> float:
+    """The latent exploration std whose decoded poses spread no further than the pose agent's initial policy.
 
     Both agents must start with the same exploration in pose space, or the comparison measures their noise
-    settings: with fixed normal draws E, find s such that the decoded positions of z_C + s E have a std
-    (mean over x, y, z) equal to ``position_std``, by bisection on log s.
+    settings: with fixed normal draws E, find s such that the decoded poses of z_C + s E spread (std, mean
+    over the components) ``position_std`` in position or ``quaternion_std`` in quaternion, whichever is
+    reached first, by bisection on log s.
     """
     e = np.random.default_rng(0).standard_normal((draws, len(z_c)))
 
     def spread(s: float) -> float:
-        return float(np.asarray(decode(z_c[None] + s * e))[:, :3].std(axis=0).mean())
+        p = np.asarray(decode(z_c[None] + s * e))
+        q = p[:, 3:] * np.sign(p[:, 3:] @ p[0, 3:])[:, None]  # one hemisphere: q and -q are one rotation
+        return max(p[:, :3].std(axis=0).mean() / position_std, q.std(axis=0).mean() / quaternion_std)
 
     lo, hi = 1e-3, 1e2
-    if spread(hi) < position_std:
+    if spread(hi) < 1:
         return hi
     for _ in range(30):
         mid = np.sqrt(lo * hi)
-        lo, hi = (mid, hi) if spread(mid) < position_std else (lo, mid)
+        lo, hi = (mid, hi) if spread(mid) < 1 else (lo, mid)
     return float(np.sqrt(lo * hi))
 
 
@@ -304,6 +335,7 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
                 fingertip.voxels(n_g)[None].astype(np.uint8), p0[None])
         z_c = np.asarray(grammarizer.encode(*args), dtype=np.float64)[0]
         z_t, z_g = (np.asarray(a, dtype=np.float64)[0] for a in grammarizer.encode_parts(*args))
+        z_c = pose_anchor(grammarizer, z_c, p0)
         decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
         search = LatentSpace(z_c=z_c, decode=decode, penalty=penalty,
                              config=LatentSpaceConfig(std=matched_latent_std(decode, z_c)))
