@@ -59,3 +59,22 @@ def test_bad_inputs_get_one_line_errors_and_leave_nothing_behind(tmp_path):
     assert_one_line_error(run_cli("show", "foreign.h5", cwd=tmp_path), "not a grammargrasp targets dataset")
     leftovers = sorted(p.name for p in tmp_path.iterdir())
     assert leftovers == ["big.stl", "foreign.h5", "junk.stl", "keep.h5", "trunc.h5"]
+
+
+def test_demo_runs_every_stage_with_the_shipped_weights(tmp_path):
+    proc = run_cli("demo", "--out", "d", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "best grasp:" in proc.stdout and "skipped" not in proc.stdout
+    for name in ("classes.png", "samples.png", "best_grasp.png"):
+        assert (tmp_path / "d" / name).read_bytes()[:4] == b"\x89PNG"
+    assert len((tmp_path / "d" / "explore.jsonl").read_text().splitlines()) >= 20
+
+
+def test_shipped_weights_load_and_decode_unit_quaternions():
+    from grammargrasp import weights
+
+    g, side = weights.load()
+    assert side["grid_n"] == {"target": 16, "fingertip": 16} and g.latent < g.ae1.config.latent + g.ae2.config.latent
+    pose = g.decode_pose(np.zeros((4, g.latent), dtype=np.float32))
+    np.testing.assert_allclose(np.linalg.norm(pose[:, 3:], axis=1), 1.0, rtol=1e-5)
+    assert np.all(pose[:, 3] >= 0)

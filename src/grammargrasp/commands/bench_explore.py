@@ -1,8 +1,9 @@
 """``grammargrasp bench explore``: explorer episodes/s beside the bare evaluator on the same poses.
 
 Each explorer runs a fixed budget on one generated part with the flat fingertip; then the very poses it
-chose are evaluated again with no explorer at all. ``overhead_ratio = bare time / explorer time`` shows
-what decoding and bookkeeping cost (1.0: nothing; goal >= 0.9). With 1 and 2 simulator workers.
+chose are evaluated again with no explorer at all. ``overhead_ratio = bare time / explorer time`` over
+the batches (set-up, such as compiling the scene or anchoring z_C, excluded) shows what asking,
+decoding, rewards and the policy update cost (1.0: nothing; goal >= 0.9). With 1 and 2 workers.
 """
 
 from __future__ import annotations
@@ -55,10 +56,9 @@ def bench_explore(budget: int = 200, weights: str | None = None) -> dict:
         for space, explorer in runs:
             with tempfile.TemporaryDirectory() as tmp:
                 log = Path(tmp) / "e.jsonl"
-                t0 = time.perf_counter()
                 r = explore_part(sample, tip, grammarizer, space, explorer, budget, 0, log_path=log,
                                  backend=backend, workers=workers, stop=None, progress=False)
-                t_explore = time.perf_counter() - t0
+                t_explore = r.wall_time_s  # the batches: ask, decode, simulate, reward, tell (no set-up)
                 lines = [json.loads(x) for x in log.read_text().splitlines()]
             poses = np.array([x["pose"] for x in lines])
             batches = [np.array([x["pose"] for x in lines if x["batch"] == b]) for b in sorted({x["batch"]
