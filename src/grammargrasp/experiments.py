@@ -123,22 +123,12 @@ class TaskWorld:
         if self.grammarizer is None:
             raise InputError("the latent agent needs autoencoder weights: pass --weights or train them first")
         if task not in self._codes:
-            s, tip = self.target(task.target), self.fingertip(task.fingertip)
-            g = self.grammarizer
-            n_tip = g.ae2.config.grid_n
-            args = (s.voxels[None].astype(np.uint8), s.physical[None], s.environment[None],
-                    tip.voxels(n_tip)[None].astype(np.uint8), self.start_pose(task)[None])
-            z_c = np.asarray(g.encode(*args), dtype=np.float64)[0]
-            z_t, z_g = (np.asarray(a, dtype=np.float64)[0] for a in g.encode_parts(*args))
-            self._codes[task] = (z_c, z_t, z_g)
+            self._codes[task] = encode_task(self.grammarizer, self.target(task.target), self.fingertip(task.fingertip),
+                                            self.target(task.target).environment, self.start_pose(task))
         return self._codes[task]
 
     def latent_space(self, task: Task) -> LatentSpace:
-        z_c, z_t, z_g = self.encode(task)
-        z_c = pose_anchor(self.grammarizer, z_c, self.start_pose(task))
-        decode, penalty = grammarizer_callables(self.grammarizer, z_t, z_g)
-        std = matched_latent_std(decode, z_c)
-        return LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=std))
+        return latent_space(self.grammarizer, *self.encode(task), self.start_pose(task))
 
     def pose_space(self, task: Task) -> PoseSpace:
         return PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in self.start_pose(task))))
@@ -158,6 +148,28 @@ class TaskWorld:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def encode_task(grammarizer, sample: TargetSample, fingertip: Fingertip, environment: np.ndarray,
+                p0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(z_C, z_T, z_G) of a target, fingertip and prior pose; a clear error if the weights' grid differs."""
+    n_t, n_g = grammarizer.ae1.config.grid_n, grammarizer.ae2.config.grid_n
+    if sample.voxels.shape[0] != n_t:
+        raise InputError(f"the weights are for a {n_t}^3 target grid, the part is voxelized at "
+                         f"{sample.voxels.shape[0]}^3: import it with --grid {n_t}")
+    args = (sample.voxels[None].astype(np.uint8), sample.physical[None], np.asarray(environment)[None],
+            fingertip.voxels(n_g)[None].astype(np.uint8), p0[None])
+    z_c = np.asarray(grammarizer.encode(*args), dtype=np.float64)[0]
+    z_t, z_g = (np.asarray(a, dtype=np.float64)[0] for a in grammarizer.encode_parts(*args))
+    return z_c, z_t, z_g
+
+
+def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray, p0: np.ndarray) -> LatentSpace:
+    """The latent agent's space: anchored to decode to p0, with exploration matched to the pose agent's."""
+    z_c = pose_anchor(grammarizer, z_c, p0)
+    decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
+    return LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched_latent_std(
+        decode, z_c)))
 
 
 def pose_anchor(grammarizer, z_c: np.ndarray, p0: np.ndarray, steps: int = 300, lr: float = 0.05) -> np.ndarray:
@@ -327,18 +339,7 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
     if space == "latent":
         if grammarizer is None:
             raise InputError("the latent space needs autoencoder weights (--weights)")
-        n_t, n_g = grammarizer.ae1.config.grid_n, grammarizer.ae2.config.grid_n
-        if sample.voxels.shape[0] != n_t:
-            raise InputError(f"the weights are for a {n_t}^3 target grid, the part is voxelized at "
-                             f"{sample.voxels.shape[0]}^3: import it with --grid {n_t}")
-        args = (sample.voxels[None].astype(np.uint8), sample.physical[None], env.vector[None],
-                fingertip.voxels(n_g)[None].astype(np.uint8), p0[None])
-        z_c = np.asarray(grammarizer.encode(*args), dtype=np.float64)[0]
-        z_t, z_g = (np.asarray(a, dtype=np.float64)[0] for a in grammarizer.encode_parts(*args))
-        z_c = pose_anchor(grammarizer, z_c, p0)
-        decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
-        search = LatentSpace(z_c=z_c, decode=decode, penalty=penalty,
-                             config=LatentSpaceConfig(std=matched_latent_std(decode, z_c)))
+        search = latent_space(grammarizer, *encode_task(grammarizer, sample, fingertip, env.vector, p0), p0)
     elif space == "pose":
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
     else:
