@@ -78,3 +78,12 @@ def test_shipped_weights_load_and_decode_unit_quaternions():
     pose = g.decode_pose(np.zeros((4, g.latent), dtype=np.float32))
     np.testing.assert_allclose(np.linalg.norm(pose[:, 3:], axis=1), 1.0, rtol=1e-5)
     assert np.all(pose[:, 3] >= 0)
+
+
+def test_show_refuses_a_non_png_output_and_makes_its_folder(tmp_path):
+    assert run_cli("data", "targets", "--count", "24", "--out", "t.h5", cwd=tmp_path).returncode == 0
+    assert_one_line_error(run_cli("show", "t.h5", "--out", "t.h5", cwd=tmp_path), "PNG")
+    assert h5py.is_hdf5(tmp_path / "t.h5")  # the dataset named as --out is untouched
+    proc = run_cli("show", "t.h5", "--index", "0", "--out", "pics/s.png", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "pics" / "s.png").read_bytes()[:4] == b"\x89PNG"

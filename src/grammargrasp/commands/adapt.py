@@ -10,9 +10,9 @@ from pathlib import Path
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "adapt", help="the adaptation experiment: latent vs raw-pose agent after a gripper or target change",
-        description="Phase 1: each agent learns a (target, fingertip) task until 80%% of the last M episodes "
+        description="Phase 1: each agent learns a (target, fingertip) task until 80% of the last M episodes "
         "succeed. Phase 2: the fingertip (gripper change) or the target (target change) changes, the policy is "
-        "kept, and the episodes until 80%% again are counted; runs that reach the budget are censored. Only "
+        "kept, and the episodes until 80% again are counted; runs that reach the budget are censored. Only "
         "pairs whose tasks a pre-search found feasible are used. Writes OUT/records.jsonl (resumable: rerun "
         "the same command), OUT/summary.json, OUT/curves.png and OUT/adapt.md.")
     p.add_argument("--targets", required=True, type=Path, help="target dataset (.h5)")

@@ -10,7 +10,7 @@ def register_bench(bsub: argparse._SubParsersAction) -> None:
     p = bsub.add_parser("train", help="training samples/s: full loop vs bare model step (AE1, AE2)",
                         description="Time the whole training loop (batching from the in-memory dataset, "
                         "loss, optimiser) and the bare model step on one fixed batch; the ratio shows "
-                        "whether the input pipeline costs anything (goal: at least 90%%).")
+                        "whether the input pipeline costs anything (goal: at least 90%).")
     p.add_argument("--grid", type=int, default=16, choices=(16, 32), help="target grid (default 16)")
     p.add_argument("--batch-size", type=int, default=256, help="batch size (default 256)")
     p.add_argument("--steps", type=int, default=8, help="optimiser steps per timed run (default 8)")

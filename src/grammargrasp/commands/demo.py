@@ -1,4 +1,4 @@
-"""``grammargrasp demo``: the README's first command, a short run of every stage that exists.
+"""grammargrasp demo: the README's first command, a short run of every stage that exists.
 
 Generates a small target dataset, draws a gallery of the 24 FeatureNet classes and a few samples,
 then runs a short latent exploration with the shipped weights on one generated part: PoWER perturbs
@@ -13,7 +13,7 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="a few-minute run of the pipeline on built-in defaults",
+    p = sub.add_parser("demo", help="a short run of the whole pipeline on built-in defaults (seconds)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("demo"), help="folder for the outputs (default ./demo)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "explore", help="find a grasp of a part: PoWER in AE3's latent space (or the raw pose), in MuJoCo",
         description="Encode the part, the fingertip and a top-down prior pose into z_C with the Grammarizer, "
         "then let PoWER perturb z_C; every decoded pose is executed in MuJoCo on the true part and fingertip. "
-        "Stops when 80%% of the last 20 episodes succeed (eq. 28) or the budget is spent; prints and writes "
+        "Stops when 80% of the last 20 episodes succeed (eq. 28) or the budget is spent; prints and writes "
         "the best grasp. Every episode is logged (OUT/episodes.jsonl); --resume continues a killed run.")
     p.add_argument("--target", required=True, help=HELP_TARGET)
     p.add_argument("--units", choices=("m", "cm", "mm"), default=None, help="units of a mesh file target")
@@ -46,6 +46,8 @@ def explore_command(args: argparse.Namespace) -> dict:
     from ..experiments import explore_part, target_sample
     from ..fingertips import resolve_fingertip
 
+    if args.budget <= 0:
+        raise InputError(f"--budget must be positive, got {args.budget}")
     grammarizer = None
     grid = 16
     if args.space == "latent":

@@ -27,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _show(args: argparse.Namespace) -> int:
     from .. import plots
 
+    if args.out.suffix.lower() != ".png":
+        raise InputError(f"--out {args.out}: pictures are written as PNG; give a name ending in .png")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+
     if args.gallery == "targets":
         out = plots.gallery_figure(target_gallery(args.grid, args.seed), 0.12, args.out, voxels=not args.mesh)
     elif args.gallery == "fingertips":
