@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from .checks import TOP_DOWN, coulomb_ratio, near_top_poses
+from .checks import TOP_DOWN, coulomb_ratio, near_top_poses, run_timed
 from .config import DEFAULT_CONFIG
 from .episode import run_episode
 from .hand import MUJOCO_SOLIMP, MUJOCO_SOLREF
@@ -325,9 +325,4 @@ def run_ablations(config: AblationsConfig = AblationsConfig(), seed: int = 0,
              ("contacts", lambda: contact_ablation(rngs[2], config, progress)),
              ("grid", lambda: fingertip_grid_ablation(rngs[3], config, progress)),
              ("voxel", lambda: voxel_box_ablation(rngs[4], config, progress))]
-    out: dict[str, object] = {}
-    for name, ablation in steps:
-        t0 = time.perf_counter()
-        out.update(ablation())
-        out[f"{name}_wall_s"] = time.perf_counter() - t0
-    return out
+    return run_timed(steps)

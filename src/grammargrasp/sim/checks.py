@@ -275,9 +275,14 @@ def run_checks(config: ChecksConfig = ChecksConfig(), seed: int = 0, progress: b
              ("humidity", lambda: humidity_response(config, progress)),
              ("gravity", lambda: gravity_response(config, progress)),
              ("poses", lambda: random_poses(rng_poses, config, progress))]
+    return run_timed(steps)
+
+
+def run_timed(steps) -> dict[str, object]:
+    """Run named steps in order, merging their figure dicts and adding each one's ``NAME_wall_s``."""
     out: dict[str, object] = {}
-    for name, check in steps:
+    for name, step in steps:
         t0 = time.perf_counter()
-        out.update(check())
+        out.update(step())
         out[f"{name}_wall_s"] = time.perf_counter() - t0
     return out
