@@ -16,7 +16,6 @@ from grammargrasp.explore import (
     PhaseRecord,
     PoseSpace,
     StopConfig,
-    paired_bootstrap_improvement,
     plot_curves,
     run_adaptation,
     run_protocol,
@@ -71,11 +70,9 @@ def test_censored_at_the_cap():
     assert rec.phase1.reached_at == 20
     assert rec.phase2.reached_at is None and not rec.phase2.reached
     assert rec.phase2.episodes_run == 45 == rec.phase2.cap  # the cut last batch is run too
-    s = summarize([rec], baseline="pose", candidate="pose")
-    ph2 = s["agents"]["pose"]["all"]["phase2"]
-    assert (ph2["runs"], ph2["reached"], ph2["censored"]) == (1, 0, 1)
-    assert np.isnan(ph2["episodes_mean"]) and ph2["episodes_mean_censored_as_cap"] == 45.0
-    assert s["improvement"]["all/phase2"]["units_excluded_censored"] == 1
+    a = summarize([rec])["agents"]["pose"]["all"]
+    assert (a["runs"], a["phase2_runs_scored"], a["phase2_reached"], a["phase2_censored"]) == (1, 1, 0, 1)
+    assert a["phase2_rmst_episodes"] == 45.0  # censored at the cap: the restricted mean is the cap, flagged censored
 
 
 def test_policy_carries_over_and_memory_is_forgotten(tmp_path):
@@ -88,39 +85,6 @@ def test_policy_carries_over_and_memory_is_forgotten(tmp_path):
     assert max(end1["memory_rewards"]) == 1.0  # phase 1 remembered successes ...
     end2 = json.loads((d / "phase2.jsonl.state.json").read_text())["explorer"]
     assert end2["memory_rewards"] == [0.0] * 10  # ... which the change wiped: only phase-2 failures remain
-
-
-def _record(agent, pair, seed, e1, e2, cap=100, kind="gripper"):
-    def ph(e):
-        return PhaseRecord(e, e if e is not None else cap, cap, 1.0, 1.0 if e else None, 0.5, [True] * (e or cap))
-    return AdaptRecord(agent, pair, kind, seed, ph(e1), ph(e2))
-
-
-def test_improvement_paired_by_pair_and_seed():
-    recs = []
-    for i, (b, c) in enumerate([(40, 20), (80, 40), (60, 30)]):
-        recs += [_record("pose", f"p{i}", 0, 50, b), _record("latent", f"p{i}", 0, 50, c)]
-    recs.append(_record("pose", "p9", 0, 50, 90))  # no latent partner: ignored
-    s = summarize(recs, n_boot=500)
-    iv = s["improvement"]["all/phase2"]
-    assert iv["improvement"] == pytest.approx(0.5) and iv["units_both_reached"] == 3
-    assert iv["ci95_low"] == pytest.approx(0.5) and iv["ci95_high"] == pytest.approx(0.5)
-    assert s["improvement"]["all/phase1"]["improvement"] == pytest.approx(0.0)
-    assert s["agents"]["latent"]["gripper"]["phase2"]["episodes_mean"] == pytest.approx(30.0)
-
-
-def test_bootstrap_known_cases():
-    rng = np.random.default_rng(0)
-    iv = paired_bootstrap_improvement([10, 20, 30], [5, 10, 15], rng, n_boot=200)
-    assert (iv.value, iv.low, iv.high, iv.n) == (0.5, 0.5, 0.5, 3)
-    # two units: resamples {aa, ab, ba, bb} give 0.8, 0.5, 0.5, 0.2 with probabilities 1/4, 1/2, 1/4
-    iv = paired_bootstrap_improvement([10, 10], [2, 8], np.random.default_rng(1), n_boot=4000)
-    assert iv.value == pytest.approx(0.5) and iv.low == pytest.approx(0.2) and iv.high == pytest.approx(0.8)
-    a = paired_bootstrap_improvement([10, 12, 9, 30], [5, 11, 4, 9], np.random.default_rng(2))
-    b = paired_bootstrap_improvement([10, 12, 9, 30], [5, 11, 4, 9], np.random.default_rng(2))
-    assert a == b  # seeded
-    with pytest.raises(InputError):
-        paired_bootstrap_improvement([1, 2], [1], rng)
 
 
 def test_rolling_success_and_carry_forward():

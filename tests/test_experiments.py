@@ -61,13 +61,13 @@ def test_latent_decode_path_gives_unit_quaternions_and_matches_encoding(world):
 
 def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     rng = np.random.default_rng(0)
-    pairs = feasible_pairs(world, "target", 1, rng, n_targets=48, n_fingertips=8, presearch=16)
-    pairs += feasible_pairs(world, "gripper", 1, rng, n_targets=48, n_fingertips=8, presearch=16)
+    pairs = feasible_pairs(world, "target", 1, rng, np.arange(48), np.arange(8), presearch=16)
+    pairs += feasible_pairs(world, "gripper", 1, rng, np.arange(48), np.arange(8), presearch=16)
     assert {p.kind for p in pairs} == {"target", "gripper"}
     config = AdaptConfig(phase1_budget=30, phase2_budget=20, stop=StopConfig(window=5, threshold=0.8))
     records = run_protocol(pairs, make_agents(world), world.objective, seeds=[0], config=config,
                            log_dir=files["dir"] / "adapt", progress=False)
-    assert len(records) == 4
+    assert len(records) == 6  # latent, pose, pose-reanchored on each pair
     for r in records:
         assert 1 <= r.phase1.episodes_run <= 30 and 1 <= r.phase2.episodes_run <= 20
         assert len(r.phase1.successes) == r.phase1.episodes_run
@@ -78,12 +78,12 @@ def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     first = json.loads(lines[0])
     assert "quality" in first["outcome"] and len(first["pose"]) == 7
     s = summarize(records)
-    assert set(s["agents"]) == {"latent", "pose"}
+    assert set(s["agents"]) == {"latent", "pose", "pose-reanchored"}
 
 
 def test_no_feasible_pair_is_a_clear_error(world):
     with pytest.raises(InputError, match="feasible"):
-        feasible_pairs(world, "target", 3, np.random.default_rng(0), n_targets=48, n_fingertips=8, presearch=1,
+        feasible_pairs(world, "target", 3, np.random.default_rng(0), np.arange(48), np.arange(8), presearch=1,
                        max_tries=2)
 
 
@@ -111,22 +111,162 @@ def test_explore_command_finds_and_writes_the_best_grasp(files, tmp_path):
     assert zero.returncode == 2 and "budget" in zero.stderr
 
 
-def test_adapt_command_writes_records_summary_and_curves_and_resumes(files, tmp_path):
+def _adapt_args(files, out, *extra):
+    return ["adapt", "--targets", str(files["targets"]), "--fingertips", str(files["fingertips"]), "--weights",
+            str(files["weights"]), "--pairs", "1", "--seeds", "1", "--budget", "15", "--window", "5",
+            "--changes", "target", "--presearch", "12", "--no-episode-logs", "--out", str(out), *extra]
+
+
+def test_adapt_command_writes_records_summary_and_plots_resumes_and_reports(files, tmp_path):
     from conftest import run_cli
 
-    args = ["adapt", "--targets", str(files["targets"]), "--fingertips", str(files["fingertips"]), "--weights",
-            str(files["weights"]), "--pairs", "1", "--seeds", "1", "--budget", "15", "--window", "5",
-            "--changes", "target", "--presearch", "12", "--out", str(tmp_path / "a")]
+    args = _adapt_args(files, tmp_path / "a")
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
-    assert "| latent | target |" in proc.stdout and "| pose | target |" in proc.stdout
+    for agent in ("latent", "pose", "pose-reanchored"):
+        assert f"| {agent} | target |" in proc.stdout
+    assert "| latent vs pose | target |" in proc.stdout and "| latent vs pose-reanchored | target |" in proc.stdout
     records = (tmp_path / "a" / "records.jsonl").read_text()
-    assert len(records.splitlines()) == 2
-    assert (tmp_path / "a" / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert len(records.splitlines()) == 3
+    for png in ("curves.png", "km.png"):
+        assert (tmp_path / "a" / png).read_bytes()[:4] == b"\x89PNG"
+    pairs = json.loads((tmp_path / "a" / "pairs.json").read_text())
+    assert pairs["settings"]["split"] == "test"  # held-out tasks by default
     again = run_cli(*args)  # everything is done: nothing reruns, the same records come back
     assert again.returncode == 0 and (tmp_path / "a" / "records.jsonl").read_text() == records
-    other = run_cli(*args[:-2], "--budget", "16", "--out", str(tmp_path / "a"))
-    assert other.returncode == 2 and "other settings" in other.stderr
+    other = run_cli(*_adapt_args(files, tmp_path / "a", "--budget", "16"))
+    assert other.returncode == 2 and "other settings (budget)" in other.stderr
+    # the report is rebuilt from the records alone, exactly
+    rep = run_cli("adapt", "--report", str(tmp_path / "a" / "records.jsonl"), "--out", str(tmp_path / "r"))
+    assert rep.returncode == 0, rep.stderr
+    assert (tmp_path / "r" / "adapt.md").read_text() == (tmp_path / "a" / "adapt.md").read_text()
+    assert (tmp_path / "r" / "summary.json").read_text() == (tmp_path / "a" / "summary.json").read_text()
+
+
+def test_adapt_command_refuses_bad_arguments_in_one_line(files, tmp_path):
+    from conftest import run_cli
+
+    cases = [(["--workers", "0"], "--workers"), (["--address", "auto"], "--address"),
+             (["--agents", "latent,bogus"], "bogus"), (["--threshold", "1.5"], "--threshold")]
+    for extra, needle in cases:
+        proc = run_cli(*_adapt_args(files, tmp_path / "bad", *extra))
+        assert proc.returncode == 2 and needle in proc.stderr, (extra, proc.stderr)
+        assert len(proc.stderr.strip().splitlines()) == 1
+    missing = run_cli("adapt", "--report", str(tmp_path / "none.jsonl"), "--out", str(tmp_path / "r"))
+    assert missing.returncode == 2 and "no such records file" in missing.stderr
+    (tmp_path / "file").write_text("x")
+    blocked = run_cli(*_adapt_args(files, tmp_path / "file" / "sub"))
+    assert blocked.returncode == 2 and "is a file" in blocked.stderr
+
+
+def test_task_pools_hold_out_the_parts_and_designs_the_weights_never_saw(files):
+    import h5py
+
+    from grammargrasp.adaptation import task_pools
+
+    _, side = ckpt.load_grammarizer(files["weights"])
+    pools = {s: task_pools(files["targets"], files["fingertips"], side["training"], s) for s in
+             ("train", "val", "test", "all")}
+    with h5py.File(files["targets"], "r") as f:
+        part = f["samples/part_index"][:]
+    parts = {s: set(part[pools[s][0]]) for s in ("train", "val", "test")}
+    assert parts["test"] and not parts["test"] & parts["train"] and not parts["test"] & parts["val"]
+    assert sorted(np.concatenate([pools[s][0] for s in ("train", "val", "test")])) == list(pools["all"][0])
+    designs = {s: set(pools[s][1]) for s in ("train", "val", "test")}
+    assert designs["test"] and not designs["test"] & designs["train"]
+    assert set().union(*designs.values()) == set(pools["all"][1])
+
+
+def test_records_are_the_same_bytes_on_one_or_two_processes_and_after_a_kill(files, tmp_path):
+    from grammargrasp.adaptation import AdaptExperiment, WorldSpec, run_experiment
+
+    _, side = ckpt.load_grammarizer(files["weights"])
+    spec = WorldSpec(str(files["targets"]), str(files["fingertips"]), str(files["weights"]))
+    config = AdaptExperiment(pairs_per_kind=1, seeds=2, budget=15, window=5, presearch=12, split="all")
+    kw = dict(training=side["training"], weights_id="tiny", progress=False, episode_logs=False)
+    serial = run_experiment(spec, config, tmp_path / "s", **kw)
+    assert len(serial) == 2 * 2 * 3
+    data = (tmp_path / "s" / "records.jsonl").read_bytes()
+    run_experiment(spec, config, tmp_path / "p", backend="process", workers=2, **kw)
+    assert (tmp_path / "p" / "records.jsonl").read_bytes() == data
+    # a kill mid-write: one whole record and half of the next remain; the resume redoes only the rest
+    lines = data.decode().splitlines(keepends=True)
+    (tmp_path / "p" / "records.jsonl").write_text(lines[0] + lines[1][: len(lines[1]) // 2])
+    resumed = run_experiment(spec, config, tmp_path / "p", backend="process", workers=2, **kw)
+    assert (tmp_path / "p" / "records.jsonl").read_bytes() == data
+    assert [r.to_dict() for r in resumed] == [r.to_dict() for r in serial]
+    timings = (tmp_path / "p" / "timings.jsonl").read_text().splitlines()
+    assert [json.loads(t)["agent"] for t in timings] == [r.agent for r in serial]
+
+
+def test_records_are_the_same_bytes_on_a_local_ray_instance(files, tmp_path):
+    try:
+        import ray
+    except ImportError:
+        pytest.skip("ray is not installed (pip install -e '.[ray]'): the Ray backend is tested where it is")
+    from grammargrasp.adaptation import AdaptExperiment, WorldSpec, run_experiment
+
+    _, side = ckpt.load_grammarizer(files["weights"])
+    spec = WorldSpec(str(files["targets"]), str(files["fingertips"]), str(files["weights"]))
+    config = AdaptExperiment(pairs_per_kind=1, seeds=1, budget=15, window=5, presearch=12, kinds=("target",),
+                             split="all")
+    kw = dict(training=side["training"], weights_id="tiny", progress=False, episode_logs=False)
+    run_experiment(spec, config, tmp_path / "s", **kw)
+    try:
+        run_experiment(spec, config, tmp_path / "r", backend="ray", workers=2, **kw)
+    finally:
+        ray.shutdown()
+    assert (tmp_path / "r" / "records.jsonl").read_bytes() == (tmp_path / "s" / "records.jsonl").read_bytes()
+
+
+def test_penalty_is_small_beside_the_quality_spread_at_the_matched_spread(files):
+    """Eq. (23) at the defaults: the mean penalty is at most 10 % of the quality's std over a batch."""
+    from grammargrasp import weights
+    from grammargrasp.calibration import RULE, penalty_scale
+    from grammargrasp.explore import RewardConfig
+
+    g, _ = weights.load()  # the shipped weights, on the fixture's generated (never trained on) parts
+    cfg = RewardConfig()
+    rng = np.random.default_rng(0)
+    measured = []
+    with TaskWorld(files["targets"], files["fingertips"], g) as world:
+        for t in range(0, 48, 3):
+            task = Task(t, t % 8)
+            if world.presearch(task, 12, rng) == 0:
+                continue
+            row = penalty_scale(world, [task], 40, rng)[0]
+            if row["quality_std"] > 0:
+                measured.append(row)
+            if len(measured) == 3:
+                break
+    assert len(measured) == 3
+    for row in measured:
+        mean_penalty = cfg.alpha * row["penalty_target_mean"] + cfg.beta * row["penalty_gripper_mean"]
+        assert mean_penalty <= RULE * row["quality_std"], row
+        assert 0.05 < row["penalty_target_mean"] + row["penalty_gripper_mean"] < 20  # standardised: order 1
+
+
+def test_penalty_is_taken_in_standardised_units():
+    """The eq. (23) terms: per-element mean of squares of the difference over AE3's spread."""
+    import torch
+
+    from grammargrasp.explore import grammarizer_callables
+
+    class Fake:
+        class ae3:  # noqa: N801
+            z_std = torch.tensor([1.0, 2.0, 10.0, 40.0, 40.0])
+
+        @staticmethod
+        def decode(z, voxels=False):
+            class D:
+                pose = np.tile([0, 0, 0, 1.0, 0, 0, 0], (len(z), 1))
+                z_t = np.asarray(z)[:, :2]
+                z_g = np.asarray(z)[:, 2:]
+            return D
+
+    _, penalty = grammarizer_callables(Fake, np.zeros(2), np.zeros(3))
+    pt, pg = penalty(np.array([[1.0, 2.0, 10.0, 40.0, 0.0]], dtype=np.float32))
+    assert pt[0] == pytest.approx((1 + 1) / 2) and pg[0] == pytest.approx((1 + 1 + 0) / 3)
 
 
 def test_latent_noise_is_matched_to_the_pose_agents_in_pose_space():

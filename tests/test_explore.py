@@ -129,8 +129,13 @@ def test_latent_space_linear_decoder_and_reanchor():
 
 
 def test_grammarizer_adapter_decodes_once():
+    import torch
+
     class Fake:
         calls = 0
+
+        class ae3:  # noqa: N801  (AE3's per-element spread of z_GT: the penalty's units)
+            z_std = torch.tensor([1.0, 1.0, 2.0])
 
         def decode(self, z, voxels=True):
             assert not voxels  # the explorer needs no voxels: their decoders are the costly part
@@ -147,8 +152,8 @@ def test_grammarizer_adapter_decodes_once():
     space = LatentSpace(z_c=np.zeros(3), decode=decode, penalty=penalty)
     s = space.to_poses(np.array([[0.0, 0.0, 2.0], [1.0, 1.0, 0.0]], dtype=np.float32).astype(float))
     assert Fake.calls == 1
-    np.testing.assert_allclose(s.target_penalty, [2.0, 8.0])
-    np.testing.assert_allclose(s.gripper_penalty, [4.0, 0.0])
+    np.testing.assert_allclose(s.target_penalty, [1.0, 4.0])  # per-element means of squares
+    np.testing.assert_allclose(s.gripper_penalty, [1.0, 0.0])  # (2 / 2)^2: standardised by AE3's spread
 
 
 def test_reward_eq23_parts_sum():

@@ -13,6 +13,7 @@ import logging
 import sys
 
 from .errors import InputError
+from .parallel import RunsFailed
 
 # Order is the order of ``grammargrasp --help``; each module defines register(subparsers).
 COMMAND_MODULES = [
@@ -63,6 +64,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"grammargrasp {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except RunsFailed as exc:
+        print(f"grammargrasp {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"grammargrasp {args.command}: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_output
 from .environment import Environment
 from .errors import InputError
 from .explore import (
@@ -29,6 +28,8 @@ from .explore import (
     LatentSpaceConfig,
     PoseSpace,
     PoseSpaceConfig,
+    ReanchoredPoseSpace,
+    SearchSpace,
     grammarizer_callables,
 )
 from .fingertips import Fingertip, load_fingertip
@@ -133,6 +134,9 @@ class TaskWorld:
     def pose_space(self, task: Task) -> PoseSpace:
         return PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in self.start_pose(task))))
 
+    def reanchored_pose_space(self, task: Task) -> ReanchoredPoseSpace:
+        return ReanchoredPoseSpace(self.start_pose(task))
+
     def presearch(self, task: Task, n: int, rng: np.random.Generator) -> float:
         """Success rate of ``n`` poses scattered around the prior pose: > 0 means the task is feasible."""
         outcomes = self.evaluator(task).evaluate(perturbed_poses(self.start_pose(task), n, rng))
@@ -224,15 +228,22 @@ def matched_latent_std(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarr
     return float(np.sqrt(lo * hi))
 
 
-def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Generator, n_targets: int,
-                   n_fingertips: int, presearch: int = 24, max_tries: int | None = None) -> list[ChangePair]:
+def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Generator, targets: np.ndarray,
+                   fingertips: np.ndarray, presearch: int = 24, max_tries: int | None = None) -> list[ChangePair]:
     """``count`` change pairs of ``kind`` whose two tasks both have a grasp the pre-search found.
 
-    Gripper change: one target, two fingertip designs. Target change: one design, two targets.
-    Tasks whose pre-search found no grasp are skipped (and counted in the log), never used.
+    ``targets`` and ``fingertips`` are the pools of sample and design indices to draw from (e.g. the
+    autoencoders' test split, :func:`task_pools`). Gripper change: one target, two fingertip designs.
+    Target change: one design, two targets. Tasks whose pre-search found no grasp are skipped (and
+    counted in the log), never used.
     """
     if count <= 0:
         return []
+    targets, fingertips = np.asarray(targets, dtype=np.int64), np.asarray(fingertips, dtype=np.int64)
+    need_t, need_g = (1, 2) if kind == "gripper" else (2, 1)
+    if len(targets) < need_t or len(fingertips) < need_g:
+        raise InputError(f"a {kind} change needs {need_t} target(s) and {need_g} fingertip design(s); the pools "
+                         f"hold {len(targets)} and {len(fingertips)}: use larger datasets or another --split")
     tries, pairs, seen, rejected = 0, [], set(), 0
     max_tries = max_tries or 20 * count
     feasible: dict[Task, bool] = {}
@@ -245,12 +256,12 @@ def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Gener
     while len(pairs) < count and tries < max_tries:
         tries += 1
         if kind == "gripper":
-            t = int(rng.integers(n_targets))
-            g1, g2 = (int(v) for v in rng.choice(n_fingertips, 2, replace=False))
+            t = int(rng.choice(targets))
+            g1, g2 = (int(v) for v in rng.choice(fingertips, 2, replace=False))
             a, b = Task(t, g1), Task(t, g2)
         else:
-            g = int(rng.integers(n_fingertips))
-            t1, t2 = (int(v) for v in rng.choice(n_targets, 2, replace=False))
+            g = int(rng.choice(fingertips))
+            t1, t2 = (int(v) for v in rng.choice(targets, 2, replace=False))
             a, b = Task(t1, g), Task(t2, g)
         if (a, b) in seen:
             continue
@@ -267,12 +278,30 @@ def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Gener
     return pairs
 
 
-def make_agents(world: TaskWorld, explorer: str = "power", baseline_only: bool = False) -> list[Agent]:
-    """The latent agent (AE3's z_C) and the pose agent (raw [r, q]), with the same explorer."""
-    agents = [Agent("pose", world.pose_space, explorer)]
-    if not baseline_only:
-        agents.insert(0, Agent("latent", world.latent_space, explorer))
-    return agents
+AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
+    "latent": lambda world: world.latent_space,
+    "pose": lambda world: world.pose_space,
+    "pose-reanchored": lambda world: world.reanchored_pose_space,
+}
+"""Agents by name: ``AGENTS[name](world)`` is the agent's task -> search space. One entry adds an agent.
+
+- ``latent``: PoWER over a perturbation of AE3's z_C, re-encoded (re-anchored) at a change;
+- ``pose``: the paper's baseline, the raw pose, which keeps its absolute pose at a change;
+- ``pose-reanchored``: the raw pose relative to the task's prior pose; at a change its mean moves to
+  the new prior pose plus the learned offset (the relative transfer the latent agent gets).
+
+Every agent gets the same budget, window, success rule, simulator and initial spread in pose space.
+"""
+DEFAULT_AGENTS = ("latent", "pose", "pose-reanchored")
+
+
+def make_agents(world: TaskWorld, names: tuple[str, ...] | list[str] = DEFAULT_AGENTS,
+                explorer: str = "power") -> list[Agent]:
+    """The named agents of :data:`AGENTS`, each with the same explorer."""
+    unknown = [n for n in names if n not in AGENTS]
+    if unknown or not names:
+        raise InputError(f"unknown agent(s) {', '.join(unknown) or '(none given)'}: choose from {', '.join(AGENTS)}")
+    return [Agent(n, AGENTS[n](world), explorer) for n in names]
 
 
 # --- one part, one fingertip: what `grammargrasp explore` runs -----------------------------------
@@ -376,92 +405,3 @@ def target_sample(spec: str, units: str | None = None, grid: int = 16) -> Target
     part = import_mesh(spec, units, grid=grid)
     return TargetSample(voxels=part.voxels.astype(bool), physical=part.physical, environment=part.environment,
                         mesh=part.mesh, label=-1, source=spec)
-
-
-# --- the whole adaptation experiment, resumable run by run -----------------------------------------
-
-
-@dataclass(frozen=True)
-class AdaptExperiment:
-    """Settings of one adaptation experiment (`grammargrasp adapt`)."""
-
-    pairs_per_kind: int = 20
-    """Change pairs of each kind (gripper change, target change); the paper's scale is >= 20."""
-    seeds: int = 5
-    """Seeds per pair."""
-    budget: int = 400
-    """Episode cap of each phase; runs that reach it are censored."""
-    window: int = 20
-    """M of eq. (28): the success rate is taken over the last M episodes."""
-    threshold: float = 0.8
-    """R_success of eq. (28)."""
-    presearch: int = 24
-    """Poses tried around the prior pose to call a task feasible."""
-    explorer: str = "power"
-    """Explorer of both agents."""
-    kinds: tuple[str, ...] = ("gripper", "target")
-    """Which changes to run."""
-    seed: int = 0
-    """Seed of the pair selection (runs use seeds 0..seeds-1)."""
-
-
-def run_experiment(world: TaskWorld, config: AdaptExperiment, out: Path, n_targets: int, n_fingertips: int,
-                   progress: bool = True) -> list:
-    """Select feasible pairs (kept in OUT/pairs.json), run every (pair, seed, agent) not yet in
-    OUT/records.jsonl, appending each as it finishes, and return all records."""
-    from tqdm import tqdm
-
-    from .explore import AdaptConfig, StopConfig, run_adaptation
-    from .explore.adapt import AdaptRecord
-
-    out.mkdir(parents=True, exist_ok=True)
-    pairs_file = out / "pairs.json"
-    settings = json.dumps({**_asdict(config), "targets": world.targets_path, "fingertips": world.fingertips_path},
-                          sort_keys=True)
-    if pairs_file.exists():
-        saved = json.loads(pairs_file.read_text())
-        if saved["settings"] != settings:
-            raise InputError(f"{out} holds an experiment with other settings: use another --out, or the same "
-                             "settings to resume")
-        pairs = [ChangePair(p["name"], p["kind"], Task(*p["before"]), Task(*p["after"])) for p in saved["pairs"]]
-    else:
-        rng = np.random.default_rng(np.random.SeedSequence(config.seed))
-        pairs = [p for kind in config.kinds for p in feasible_pairs(world, kind, config.pairs_per_kind, rng,
-                                                                     n_targets, n_fingertips, config.presearch)]
-        with atomic_output(pairs_file) as tmp:
-            tmp.write_text(json.dumps({"settings": settings, "pairs": [
-                {"name": p.name, "kind": p.kind, "before": [p.before.target, p.before.fingertip],
-                 "after": [p.after.target, p.after.fingertip]} for p in pairs]}, indent=1))
-    records_file = out / "records.jsonl"
-    done = {}
-    if records_file.exists():
-        for line in records_file.read_text().splitlines():
-            try:
-                r = AdaptRecord.from_dict(json.loads(line))
-            except (ValueError, KeyError, TypeError):
-                break  # a line cut by a kill: it and what follows are redone
-            done[(r.agent, r.pair, r.seed)] = r
-        _rewrite(records_file, list(done.values()))
-    adapt = AdaptConfig(phase1_budget=config.budget, phase2_budget=config.budget,
-                        stop=StopConfig(window=config.window, threshold=config.threshold))
-    agents = make_agents(world, config.explorer)
-    jobs = [(i, p, s, a) for i, p in enumerate(pairs) for s in range(config.seeds) for a in agents]
-    todo = [j for j in jobs if (j[3].name, j[1].name, j[2]) not in done]
-    for i, p, s, a in tqdm(todo, desc="adapt", unit="run", disable=not progress, initial=len(jobs) - len(todo),
-                           total=len(jobs)):
-        rec = run_adaptation(p, i, a, world.objective, s, adapt, log_dir=out / "episodes")
-        done[(a.name, p.name, s)] = rec
-        with open(records_file, "a") as f:
-            f.write(json.dumps(rec.to_dict(), sort_keys=True) + "\n")
-    return [done[(a.name, p.name, s)] for _, p, s, a in jobs]
-
-
-def _asdict(config) -> dict:
-    import dataclasses
-
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
-
-
-def _rewrite(path: Path, records: list) -> None:
-    with atomic_output(path) as tmp:
-        tmp.write_text("".join(json.dumps(r.to_dict(), sort_keys=True) + "\n" for r in records))

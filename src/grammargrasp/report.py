@@ -18,33 +18,45 @@ def _pct(v) -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v * 100:.1f}%"
 
 
-def adaptation_table(summary: dict, baseline: str = "pose", candidate: str = "latent") -> str:
-    """Markdown: per agent and change kind, episodes to 80% before and after the change, and the improvement."""
-    rows = ["| agent | change | runs | phase 1 episodes (mean) | phase 2 episodes (mean) | phase 2 censored | "
-            "zero-shot success | phase 2 wall s |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+def _iv(v: dict) -> str:
+    return f"{_pct(v['value'])} [{_pct(v['ci95_low'])}, {_pct(v['ci95_high'])}]"
+
+
+def adaptation_table(summary: dict) -> str:
+    """Markdown: per agent and change kind, the survival figures; then each comparison's improvements."""
+    rows = ["| agent | change | runs | phase 1 reached | phase 1 RMST | phase 2 scored | phase 2 reached | "
+            "phase 2 RMST | phase 2 median | zero-shot success | phase 2 RMST wall s | s / episode | spread |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for agent, kinds in summary["agents"].items():
-        for kind, ph in kinds.items():
-            p1, p2 = ph["phase1"], ph["phase2"]
-            rows.append(f"| {agent} | {kind} | {p2['runs']} | {_f(p1['episodes_mean'])} | {_f(p2['episodes_mean'])} | "
-                        f"{p2['censored']} | {_f(p2['first_batch_success_mean'], '{:.2f}')} | "
-                        f"{_f(p2['wall_time_s_mean'], '{:.2f}')} |")
-    rows += ["", f"Improvement 1 - {candidate}/{baseline} in episodes to 80% after the change (paired bootstrap "
-             "95% interval; units where both reached 80%, and with censored runs counted at the cap):", "",
-             "| change | improvement | 95% interval | units | censored as cap | 95% interval |",
-             "| --- | --- | --- | --- | --- | --- |"]
-    for key, v in summary["improvement"].items():
-        if not key.endswith("phase2"):
-            continue
-        rows.append(f"| {key.split('/')[0]} | {_pct(v['improvement'])} | [{_pct(v['ci95_low'])}, "
-                    f"{_pct(v['ci95_high'])}] | {v['units_both_reached']} | "
-                    f"{_pct(v['improvement_censored_as_cap'])} | [{_pct(v['ci95_low_censored_as_cap'])}, "
-                    f"{_pct(v['ci95_high_censored_as_cap'])}] |")
+        for kind, a in kinds.items():
+            rows.append(
+                f"| {agent} | {kind} | {a['runs']} | {a['phase1_reached']} ({_pct(a['phase1_reach_rate'])}) | "
+                f"{_f(a['phase1_rmst_episodes'])} | {a['phase2_runs_scored']} | {a['phase2_reached']} | "
+                f"{_f(a['phase2_rmst_episodes'])} | {_f(a['phase2_median_episodes'], '{:.0f}')} | "
+                f"{_f(a['zero_shot_success'], '{:.2f}')} | {_f(a['phase2_rmst_wall_s'], '{:.2f}')} | "
+                f"{_f(a['phase2_wall_s_per_episode'], '{:.4f}')} | {_f(a['spread_mm'])} mm, "
+                f"{_f(a['spread_deg'])} deg |")
+    cap = next(iter(next(iter(summary["agents"].values())).values()))["cap"]
+    rows += ["", f"RMST: Kaplan-Meier restricted mean episodes to 80 % under the cap of {cap} (censored runs stay "
+             "censored). Phase 2 is scored only on runs whose phase 1 reached 80 %. Median: Kaplan-Meier "
+             "(inf: fewer than half reached). Spread: the first batch's executed poses (per-axis position std; RMS "
+             "rotation angle from the mean).", "",
+             "Improvement `1 - RMST(candidate) / RMST(baseline)` (positive: the candidate is faster), 95 % "
+             "cluster-bootstrap interval over change pairs (a pair's seeds resampled together); the last column is "
+             "the secondary figure, `1 - mean/mean` over the runs where both agents reached 80 % in both phases:",
+             "", "| candidate vs baseline | change | phase 2 (after the change) | pairs | phase 1 (first task) | "
+             "both reached (units) |", "| --- | --- | --- | --- | --- | --- |"]
+    for comp, kinds in summary["improvement"].items():
+        cand, base = comp.split("_vs_")
+        for kind, v in kinds.items():
+            rows.append(f"| {cand} vs {base} | {kind} | {_iv(v['phase2'])} | {v['phase2']['pairs']} | "
+                        f"{_iv(v['phase1'])} | {_iv(v['both_reached'])} ({v['both_reached']['units']}) |")
     return "\n".join(rows)
 
 
 def table_one(ae: dict, summary: dict | None) -> str:
     """The paper's Table I beside the measured figures (accuracy as the paper defines it, plus IoU)."""
-    imp = (summary or {}).get("improvement", {}).get("all/phase2", {})
+    imp = (summary or {}).get("improvement", {}).get("latent_vs_pose", {}).get("all", {}).get("phase2", {})
     rows = ["| model | paper accuracy | measured accuracy | measured IoU / pose error | notes |",
             "| --- | --- | --- | --- | --- |",
             f"| AE1 | {PAPER['ae1_accuracy']}% | {_f(ae.get('ae1_accuracy'), '{:.2f}')}% | IoU "
@@ -55,9 +67,10 @@ def table_one(ae: dict, summary: dict | None) -> str:
             f"| AE3 | {PAPER['ae3_accuracy']}% | {_f(ae.get('ae3_accuracy'), '{:.2f}')}% | end-to-end IoU "
             f"{_f(ae.get('ae3_iou'), '{:.3f}')}, {_f(ae.get('ae3_pose_mm'))} mm, {_f(ae.get('ae3_pose_deg'))} deg | "
             "latent reconstruction |",
-            f"| RL agent | {PAPER['rl_improvement']}% faster | {_pct(imp.get('improvement'))} "
+            f"| RL agent | {PAPER['rl_improvement']}% faster | {_pct(imp.get('value'))} "
             f"[{_pct(imp.get('ci95_low'))}, {_pct(imp.get('ci95_high'))}] | "
-            f"{imp.get('units_both_reached', 0)} paired runs | episodes to 80% after a change, latent vs pose |"]
+            f"{imp.get('pairs', 0)} change pairs | restricted mean episodes to 80% after a change, latent vs pose "
+            "(positive: faster) |"]
     return "\n".join(rows)
 
 

@@ -8,16 +8,27 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..adaptation import SPLITS
+    from ..experiments import AGENTS, DEFAULT_AGENTS
+    from ..parallel import BACKENDS
+
     p = sub.add_parser(
-        "adapt", help="the adaptation experiment: latent vs raw-pose agent after a gripper or target change",
-        description="Phase 1: each agent learns a (target, fingertip) task until 80% of the last M episodes "
+        "adapt", help="the adaptation experiment: latent vs raw-pose agents after a gripper or target change",
+        description="Phase 1: each agent learns a (target, fingertip) task until 80%% of the last M episodes "
         "succeed. Phase 2: the fingertip (gripper change) or the target (target change) changes, the policy is "
-        "kept, and the episodes until 80% again are counted; runs that reach the budget are censored. Only "
-        "pairs whose tasks a pre-search found feasible are used. Writes OUT/records.jsonl (resumable: rerun "
-        "the same command), OUT/summary.json, OUT/curves.png and OUT/adapt.md.")
-    p.add_argument("--targets", required=True, type=Path, help="target dataset (.h5)")
-    p.add_argument("--fingertips", required=True, type=Path, help="fingertip dataset (.h5)")
+        "kept, and the episodes until 80%% again are counted; runs that reach the cap are censored. Pairs are "
+        "drawn from the autoencoders' held-out test split (--split) and kept only where a pre-search found a "
+        "grasp for both tasks. Runs are spread over --workers processes (or a Ray cluster), one whole run per "
+        "task. Writes OUT/records.jsonl (resumable: rerun the same command; the same bytes whatever the "
+        "backend), OUT/timings.jsonl, OUT/summary.json, OUT/km.png, OUT/curves.png and OUT/adapt.md. "
+        "--report RECORDS rebuilds those from committed records without simulating.")
+    p.add_argument("--targets", type=Path, help="target dataset (.h5)")
+    p.add_argument("--fingertips", type=Path, help="fingertip dataset (.h5)")
     p.add_argument("--weights", default=None, help="AE3 checkpoint or run folder (default: the shipped weights)")
+    p.add_argument("--agents", default=",".join(DEFAULT_AGENTS),
+                   help=f"comma-separated agents of {', '.join(AGENTS)} (default all)")
+    p.add_argument("--split", choices=SPLITS, default="test",
+                   help="task pool: the weights' held-out test split (default), val, train (seen tasks) or all")
     p.add_argument("--pairs", type=int, default=20, help="change pairs of each kind (default 20)")
     p.add_argument("--seeds", type=int, default=5, help="seeds per pair (default 5)")
     p.add_argument("--budget", type=int, default=400, help="episode cap of each phase (default 400)")
@@ -25,54 +36,119 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threshold", type=float, default=0.8, help="R_success of eq. (28) (default 0.8)")
     p.add_argument("--changes", default="gripper,target", help="gripper, target or both (default both)")
     p.add_argument("--explorer", choices=("power", "power_paper", "cmaes"), default="power",
-                   help="explorer of both agents (default power: episodic PoWER)")
+                   help="explorer of every agent (default power: episodic PoWER)")
     p.add_argument("--presearch", type=int, default=24, help="poses of the feasibility pre-search (default 24)")
     p.add_argument("--seed", type=int, default=0, help="seed of the pair selection (default 0)")
+    p.add_argument("--workers", type=int, default=1, help="runs in parallel (default 1)")
+    p.add_argument("--backend", choices=BACKENDS, default=None,
+                   help="serial, process (default when --workers > 1) or ray")
+    p.add_argument("--address", default=None, help="Ray cluster to join, e.g. auto (with --backend ray)")
+    p.add_argument("--no-episode-logs", action="store_true",
+                   help="do not keep each run's per-episode JSONL under OUT/episodes")
+    p.add_argument("--report", type=Path, default=None, metavar="RECORDS",
+                   help="rebuild the tables and plots from this records.jsonl into --out, without simulating")
     p.add_argument("--out", type=Path, default=Path("runs/adapt"), help="run folder (default runs/adapt)")
     p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON here")
     p.set_defaults(func=_adapt)
 
 
-def adapt_command(args: argparse.Namespace) -> dict:
-    from .. import weights
-    from ..dataset import open_dataset
-    from ..errors import InputError
-    from ..experiments import AdaptExperiment, TaskWorld, run_experiment
-    from ..explore import plot_curves, summarize
+def write_report(records: list, out: Path, window: int, threshold: float, settings: dict | None = None,
+                 json_path: Path | None = None) -> dict:
+    """summary.json, km.png, curves.png and adapt.md in ``out`` from records; returns the summary and table."""
+    from ..explore import plot_curves, plot_km, summarize
     from ..report import adaptation_table, write_text
 
-    for name in ("pairs", "seeds", "budget", "window", "presearch"):
+    summary = summarize(records)
+    if settings is not None:
+        summary["config"] = settings
+    text = json.dumps(summary, indent=2, sort_keys=True)
+    write_text(out / "summary.json", text)
+    plot_km(records, out / "km.png", threshold=threshold)
+    plot_curves(records, out / "curves.png", window=window, threshold=threshold)
+    table = adaptation_table(summary)
+    write_text(out / "adapt.md", f"# Adaptation experiment\n\n{table}\n\n![Kaplan-Meier](km.png)\n")
+    if json_path is not None:
+        write_text(json_path, text)
+    return {"summary": summary, "table": table}
+
+
+def _check_outputs(*paths: Path | None) -> None:
+    from ..errors import InputError
+
+    for p in paths:
+        if p is None:
+            continue
+        for parent in [p.parent, *p.parent.parents]:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise InputError(f"cannot write {p}: {parent} is a file, not a folder")
+                break
+        if p.exists() and p.is_dir() and p.suffix:
+            raise InputError(f"cannot write {p}: it is a folder")
+
+
+def report_command(args: argparse.Namespace) -> dict:
+    from ..explore.adapt import read_records
+
+    records = read_records(args.report)
+    from ..errors import InputError
+
+    if not records:
+        raise InputError(f"{args.report}: no records")
+    pairs_file = args.report.with_name("pairs.json")
+    settings = json.loads(pairs_file.read_text())["settings"] if pairs_file.is_file() else None
+    window = (settings or {}).get("window", args.window)
+    threshold = (settings or {}).get("threshold", args.threshold)
+    args.out.mkdir(parents=True, exist_ok=True)
+    return write_report(records, args.out, window, threshold, settings, args.json)
+
+
+def adapt_command(args: argparse.Namespace) -> dict:
+    from .. import weights
+    from ..adaptation import AdaptExperiment, WorldSpec, run_experiment
+    from ..dataset import open_dataset
+    from ..errors import InputError
+    from ..parallel import check_backend
+
+    _check_outputs(args.out / "records.jsonl", args.json)
+    if args.report is not None:
+        return report_command(args)
+    if args.targets is None or args.fingertips is None:
+        raise InputError("--targets and --fingertips are required (or --report RECORDS to rebuild a report)")
+    for name in ("pairs", "seeds", "budget", "window", "presearch", "workers"):
         if getattr(args, name) <= 0:
             raise InputError(f"--{name} must be positive, got {getattr(args, name)}")
+    if not 0 < args.threshold <= 1:
+        raise InputError(f"--threshold must lie in (0, 1], got {args.threshold}")
     kinds = tuple(k.strip() for k in args.changes.split(",") if k.strip())
     if not kinds or any(k not in ("gripper", "target") for k in kinds):
         raise InputError(f"--changes {args.changes!r}: use gripper, target or gripper,target")
+    agents = tuple(a.strip() for a in args.agents.split(",") if a.strip())
+    backend = args.backend or ("process" if args.workers > 1 else "serial")
+    check_backend(backend, args.workers, args.address)
     with open_dataset(args.targets, "targets", ("samples/voxels",)) as f:
-        n_targets, grid_t = f["samples/voxels"].shape[0], int(f.attrs["grid_n"])
-    with open_dataset(args.fingertips, "fingertips", ("designs/voxels",)) as f:
-        n_tips = f["designs/voxels"].shape[0]
-    grammarizer, _ = weights.load(args.weights)
+        grid_t = int(f.attrs["grid_n"])
+    with open_dataset(args.fingertips, "fingertips", ("designs/voxels",)):
+        pass
+    grammarizer, side = weights.load(args.weights)
     if grammarizer.ae1.config.grid_n != grid_t:
         raise InputError(f"the weights are for a {grammarizer.ae1.config.grid_n}^3 target grid, {args.targets} is "
                          f"{grid_t}^3: use matching weights or data")
     config = AdaptExperiment(pairs_per_kind=args.pairs, seeds=args.seeds, budget=args.budget, window=args.window,
                              threshold=args.threshold, presearch=args.presearch, explorer=args.explorer,
-                             kinds=kinds, seed=args.seed)
-    with TaskWorld(args.targets, args.fingertips, grammarizer) as world:
-        records = run_experiment(world, config, args.out, n_targets, n_tips)
-    summary = summarize(records)
-    summary["config"] = {**config.__dict__, "kinds": list(kinds)}
-    write_text(args.out / "summary.json", json.dumps(summary, indent=2))
-    plot_curves(records, args.out / "curves.png", window=args.window, threshold=args.threshold)
-    table = adaptation_table(summary)
-    write_text(args.out / "adapt.md", f"# Adaptation experiment\n\n{table}\n")
-    if args.json is not None:
-        write_text(args.json, json.dumps(summary, indent=2))
-    return {"summary": summary, "table": table}
+                             kinds=kinds, agents=agents, split=args.split, seed=args.seed)
+    spec = WorldSpec(str(args.targets.resolve()), str(args.fingertips.resolve()),
+                     None if args.weights is None else str(Path(args.weights).resolve()))
+    records = run_experiment(spec, config, args.out, side.get("training"), side.get("weights_sha256", ""),
+                             backend=backend, workers=args.workers, address=args.address,
+                             episode_logs=not args.no_episode_logs)
+    settings = json.loads((args.out / "pairs.json").read_text())["settings"]
+    return write_report(records, args.out, args.window, args.threshold, settings, args.json)
 
 
 def _adapt(args: argparse.Namespace) -> int:
     r = adapt_command(args)
     print(r["table"])
-    print(f"wrote {args.out / 'records.jsonl'}, summary.json, curves.png, adapt.md")
+    print(f"wrote {args.out / 'summary.json'}, km.png, curves.png, adapt.md"
+          + ("" if args.report else f" beside {args.out / 'records.jsonl'}"))
     return 0

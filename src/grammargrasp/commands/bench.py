@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--count", type=int, default=4800, help="samples per 16^3 run (default 4800; 32^3 uses half)")
     d.add_argument("--out", type=Path, default=Path("bench_data.json"), help="JSON output")
     d.set_defaults(func=_bench_data)
-    for name in ("bench_sim", "bench_train", "bench_explore", "bench_physics"):
+    for name in ("bench_sim", "bench_train", "bench_explore", "bench_physics", "bench_penalty", "bench_experiments"):
         try:
             module = __import__(f"grammargrasp.commands.{name}", fromlist=["register_bench"])
         except ImportError:

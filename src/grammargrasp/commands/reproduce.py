@@ -45,13 +45,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="quick: small sizes, minutes; full: the paper's sizes, hours (default quick)")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/reproduce-SCALE)")
     p.add_argument("--seed", type=int, default=0, help="seed of every stage (default 0)")
-    p.add_argument("--workers", type=int, default=2, help="processes for the datasets (default 2)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes for the datasets and the adaptation runs (default 2)")
+    p.add_argument("--backend", choices=("serial", "process", "ray"), default=None,
+                   help="backend of the adaptation runs (default process when --workers > 1)")
+    p.add_argument("--address", default=None, help="Ray cluster to join for the adaptation runs (--backend ray)")
     p.set_defaults(func=_reproduce)
 
 
-def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2) -> Path:
+def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backend: str | None = None,
+              address: str | None = None) -> Path:
     """Run (or resume) every stage into ``out`` and write ``out/report.md``; returns its path."""
     from ..commands.adapt import adapt_command
+    from ..experiments import DEFAULT_AGENTS
     from ..fingertips.data import FingertipDataConfig, generate_fingertips
     from ..metrics import evaluate_checkpoint
     from ..report import table_one, write_text
@@ -106,6 +112,8 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2) -> Pa
     adapt_args = argparse.Namespace(targets=targets, fingertips=tips, weights=str(runs["ae3"]), pairs=s.pairs,
                                     seeds=s.seeds, budget=s.budget, window=20, threshold=0.8,
                                     changes="gripper,target", explorer="power", presearch=24, seed=seed,
+                                    agents=",".join(DEFAULT_AGENTS), split="test", workers=workers,
+                                    backend=backend, address=address, no_episode_logs=False, report=None,
                                     out=out / "adapt", json=None)
     stage("adapt", lambda: adapt_command(adapt_args))
     m = json.loads(metrics_file.read_text())
@@ -124,7 +132,8 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2) -> Pa
              "## Table I: the paper's figures beside ours", "", table_one(ae, summary), "",
              "Accuracy is the paper's measure (share of elements within tolerance: voxels at 0.5, continuous "
              "values within 5%); IoU and pose errors are ours (docs/autoencoders.md).", "",
-             "## Adaptation after a change", "", adapt_md.strip(), "", "![learning curves](adapt/curves.png)", "",
+             "## Adaptation after a change", "", "Change pairs from the autoencoders' held-out test split.", "",
+             adapt_md.strip().replace("](km.png)", "](adapt/km.png)"), "", "![learning curves](adapt/curves.png)", "",
              "## Time per stage (this machine)", "", "| stage | seconds |", "| --- | --- |",
              *[f"| {k} | {v:.0f} |" for k, v in times.items()], f"| total | {total:.0f} |", ""]
     return write_text(out / "report.md", "\n".join(lines))
@@ -132,6 +141,6 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2) -> Pa
 
 def _reproduce(args: argparse.Namespace) -> int:
     out = args.out or Path(f"runs/reproduce-{args.scale}")
-    report = reproduce(args.scale, out, args.seed, args.workers)
+    report = reproduce(args.scale, out, args.seed, args.workers, args.backend, args.address)
     print(f"wrote {report}")
     return 0

@@ -18,16 +18,19 @@ from .spaces import (
     PoseDecoder,
     PoseSpace,
     PoseSpaceConfig,
+    ReanchoredPoseSpace,
     finalize_poses,
     grammarizer_callables,
 )
-from .stats import Interval, paired_bootstrap_improvement, plot_curves, summarize
+from .stats import plot_curves, rolling_success
+from .survival import Interval, cluster_bootstrap_improvement, plot_km, rmst, summarize
 
 __all__ = [
     "AdaptConfig", "AdaptRecord", "Agent", "CMAES", "CMAESConfig", "ChangePair", "EXPLORERS", "Explorer",
     "Interval", "LatentPenalty", "LatentSpace", "LatentSpaceConfig", "Objective", "Outcome", "PhaseRecord",
-    "PoWER", "PoWERConfig", "PoseDecoder", "PoseSpace", "PoseSpaceConfig", "QUALITY_FNS", "RewardConfig",
-    "Rewards", "RunResult", "SPACES", "SearchSpace", "SpaceSample", "StopConfig", "StopRule", "compute_rewards",
-    "finalize_poses", "grammarizer_callables", "make_explorer", "meta_path", "paired_bootstrap_improvement",
-    "plot_curves", "pose_seed", "run", "run_adaptation", "run_protocol", "state_path", "summarize",
+    "PoWER", "PoWERConfig", "PoseDecoder", "PoseSpace", "PoseSpaceConfig", "QUALITY_FNS", "ReanchoredPoseSpace",
+    "RewardConfig", "Rewards", "RunResult", "SPACES", "SearchSpace", "SpaceSample", "StopConfig", "StopRule",
+    "cluster_bootstrap_improvement", "compute_rewards", "finalize_poses", "grammarizer_callables",
+    "make_explorer", "meta_path", "plot_curves", "plot_km", "pose_seed", "rmst", "rolling_success", "run",
+    "run_adaptation", "run_protocol", "state_path", "summarize",
 ]

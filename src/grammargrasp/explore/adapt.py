@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Callable, Hashable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -99,7 +99,7 @@ class AdaptConfig:
 
 @dataclass
 class PhaseRecord:
-    """One phase of one run."""
+    """One phase of one run. Everything but the wall times is a function of the seed alone."""
 
     reached_at: int | None
     """Episodes (counted from the phase start) until eq. (28) held; None = censored at the cap."""
@@ -107,14 +107,18 @@ class PhaseRecord:
     """Episodes executed in the phase (the cap when censored)."""
     cap: int
     """The phase's episode cap."""
-    wall_time_s: float
-    """Wall time of the phase, s."""
-    wall_time_to_reach_s: float | None
-    """Wall time until eq. (28) held (end of that batch), s; None when censored."""
     first_batch_success: float
     """Success rate of the phase's first batch (after the change: the zero-shot success)."""
     successes: list[bool]
     """Per-episode success, in order."""
+    spread_mm: float = float("nan")
+    """Position spread of the first batch as executed (per-axis std, mean over axes), mm."""
+    spread_deg: float = float("nan")
+    """Rotation spread of the first batch as executed (RMS angle from the mean rotation), degrees."""
+    wall_time_s: float | None = None
+    """Wall time of the phase, s (kept in timings.jsonl, not records.jsonl: it varies run to run)."""
+    wall_time_to_reach_s: float | None = None
+    """Wall time until eq. (28) held (end of that batch), s; None when censored or not timed."""
 
     @property
     def reached(self) -> bool:
@@ -122,8 +126,24 @@ class PhaseRecord:
 
     @classmethod
     def from_result(cls, r: RunResult, cap: int) -> PhaseRecord:
-        return cls(r.reached_at, r.episodes, cap, r.wall_time_s, r.wall_time_to_reach_s, r.first_batch_success,
-                   list(r.successes))
+        return cls(r.reached_at, r.episodes, cap, r.first_batch_success, list(r.successes), r.first_batch_spread_mm,
+                   r.first_batch_spread_deg, r.wall_time_s, r.wall_time_to_reach_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The deterministic fields, successes as a compact string of 0/1."""
+        return {"reached_at": self.reached_at, "episodes_run": self.episodes_run, "cap": self.cap,
+                "first_batch_success": self.first_batch_success, "spread_mm": self.spread_mm,
+                "spread_deg": self.spread_deg, "successes": "".join("1" if v else "0" for v in self.successes)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], timing: dict[str, Any] | None = None) -> PhaseRecord:
+        succ = d["successes"]
+        succ = [c == "1" for c in succ] if isinstance(succ, str) else [bool(v) for v in succ]
+        t = timing or {}
+        return cls(d["reached_at"], int(d["episodes_run"]), int(d["cap"]), float(d["first_batch_success"]), succ,
+                   float(d.get("spread_mm", float("nan"))), float(d.get("spread_deg", float("nan"))),
+                   t.get("wall_time_s", d.get("wall_time_s")), t.get("wall_time_to_reach_s",
+                                                                    d.get("wall_time_to_reach_s")))
 
 
 @dataclass
@@ -143,13 +163,27 @@ class AdaptRecord:
     phase2: PhaseRecord
     """Re-learning after the change."""
 
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return (self.agent, self.pair, self.seed)
+
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The record as it goes into records.jsonl: the same bytes for the same seed, whatever ran it."""
+        return {"agent": self.agent, "pair": self.pair, "kind": self.kind, "seed": self.seed,
+                "phase1": self.phase1.to_dict(), "phase2": self.phase2.to_dict()}
+
+    def timing_dict(self) -> dict[str, Any]:
+        """The wall times, as they go into timings.jsonl beside the records."""
+        return {"agent": self.agent, "pair": self.pair, "seed": self.seed,
+                **{f"phase{i}": {"wall_time_s": p.wall_time_s, "wall_time_to_reach_s": p.wall_time_to_reach_s}
+                   for i, p in ((1, self.phase1), (2, self.phase2))}}
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> AdaptRecord:
-        return cls(d["agent"], d["pair"], d["kind"], int(d["seed"]), PhaseRecord(**d["phase1"]),
-                   PhaseRecord(**d["phase2"]))
+    def from_dict(cls, d: dict[str, Any], timing: dict[str, Any] | None = None) -> AdaptRecord:
+        t = timing or {}
+        return cls(d["agent"], d["pair"], d["kind"], int(d["seed"]),
+                   PhaseRecord.from_dict(d["phase1"], t.get("phase1")),
+                   PhaseRecord.from_dict(d["phase2"], t.get("phase2")))
 
 
 def run_adaptation(pair: ChangePair, pair_index: int, agent: Agent, objective_for: Callable[[Hashable], Objective],
@@ -195,12 +229,55 @@ def run_protocol(pairs: Sequence[ChangePair], agents: Sequence[Agent], objective
     return records
 
 
+def timings_path(records_path: str | Path) -> Path:
+    """Where the wall times of the records at ``records_path`` are kept (``timings.jsonl`` beside them)."""
+    return Path(records_path).with_name("timings.jsonl")
+
+
+def record_line(r: AdaptRecord) -> str:
+    return json.dumps(r.to_dict(), sort_keys=True) + "\n"
+
+
+def timing_line(r: AdaptRecord) -> str:
+    return json.dumps(r.timing_dict(), sort_keys=True) + "\n"
+
+
 def write_records(path: str | Path, records: Sequence[AdaptRecord]) -> None:
-    """One JSON line per record."""
+    """One JSON line per record, in the given order, written atomically; the wall times go to timings.jsonl."""
+    from ..atomic import atomic_output
+
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text("".join(json.dumps(r.to_dict(), sort_keys=True) + "\n" for r in records))
+    for target, line in ((Path(path), record_line), (timings_path(path), timing_line)):
+        with atomic_output(target) as tmp:
+            tmp.write_text("".join(line(r) for r in records))
 
 
-def read_records(path: str | Path) -> list[AdaptRecord]:
-    """The records of :func:`write_records`."""
-    return [AdaptRecord.from_dict(json.loads(line)) for line in Path(path).read_text().splitlines() if line.strip()]
+def read_records(path: str | Path, strict: bool = True) -> list[AdaptRecord]:
+    """The records of :func:`write_records`, with the wall times of timings.jsonl where it has them.
+
+    ``strict=False`` stops at the first line that does not parse (a line cut by a kill) instead of raising.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such records file: give the records.jsonl of an adapt run")
+    timings = {}
+    tp = timings_path(path)
+    if tp.is_file():
+        for line in tp.read_text().splitlines():
+            try:
+                t = json.loads(line)
+                timings[(t["agent"], t["pair"], int(t["seed"]))] = t
+            except (ValueError, KeyError, TypeError):
+                break
+    out = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            d = json.loads(line)
+            out.append(AdaptRecord.from_dict(d, timings.get((d["agent"], d["pair"], int(d["seed"])))))
+        except (ValueError, KeyError, TypeError) as exc:
+            if strict:
+                raise InputError(f"{path}, line {n}: not an adaptation record ({exc})") from None
+            break
+    return out

@@ -29,7 +29,8 @@ from .base import Explorer, SearchSpace
 from .loop import EXPLORERS, make_explorer, run
 from .power import PoWERConfig
 from .spaces import PoseSpace
-from .stats import plot_curves, summarize
+from .stats import plot_curves
+from .survival import summarize
 from .synthetic import BumpObjective, SyntheticLatent
 
 log = logging.getLogger(__name__)
@@ -156,13 +157,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         res = summarize(records)
         png = plot_curves(records, args.out / "curves.png")
         for agent, s in res["agents"].items():
-            for ph in ("phase1", "phase2"):
-                v = s["all"][ph]
-                print(f"{agent:<7} {ph}: reached {v['reached']}/{v['runs']}, episodes mean {v['episodes_mean']:.1f} "
-                      f"median {v['episodes_median']:.1f}, first-batch success {v['first_batch_success_mean']:.2f}")
-        iv = res["improvement"]["all/phase2"]
-        print(f"improvement after the change (1 - latent/pose): {iv['improvement']:.3f} "
-              f"[{iv['ci95_low']:.3f}, {iv['ci95_high']:.3f}] over {iv['units_both_reached']} units; curves {png}")
+            v = s["all"]
+            print(f"{agent:<7} phase 1 reached {v['phase1_reached']}/{v['runs']}, "
+                  f"RMST {v['phase1_rmst_episodes']:.1f}; "
+                  f"phase 2 reached {v['phase2_reached']}/{v['phase2_runs_scored']}, RMST "
+                  f"{v['phase2_rmst_episodes']:.1f}, zero-shot success {v['zero_shot_success']:.2f}")
+        iv = res["improvement"]["latent_vs_pose"]["all"]["phase2"]
+        print(f"improvement after the change (1 - RMST latent / RMST pose): {iv['value']:.3f} "
+              f"[{iv['ci95_low']:.3f}, {iv['ci95_high']:.3f}] over {iv['pairs']} pairs; curves {png}")
     if args.json:
         args.json.write_text(json.dumps(res, indent=2, sort_keys=True) + "\n")
 

@@ -85,10 +85,26 @@ class RunResult:
     """Wall time spent in batches, s (summed over resumed pieces)."""
     wall_time_to_reach_s: float | None = None
     """Wall time until the end of the batch in which eq. (28) first held, s."""
+    first_batch_spread_mm: float = float("nan")
+    """Spread of the first batch's executed positions: per-axis standard deviation, mean over x, y, z, mm."""
+    first_batch_spread_deg: float = float("nan")
+    """Spread of the first batch's executed rotations: RMS angle from their mean rotation, degrees."""
 
     @property
     def reached(self) -> bool:
         return self.reached_at is not None
+
+
+def pose_spread(poses: np.ndarray) -> tuple[float, float]:
+    """(mm, deg): the per-axis position std (mean over axes) and the RMS angle of the rotations from their
+    chordal mean (the leading eigenvector of sum q q^T, so q and -q count as one rotation)."""
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 7)
+    if len(p) < 2:
+        return float("nan"), float("nan")
+    q = p[:, 3:] / np.linalg.norm(p[:, 3:], axis=1, keepdims=True)
+    mean_q = np.linalg.eigh(q.T @ q)[1][:, -1]
+    angle = 2 * np.arccos(np.clip(np.abs(q @ mean_q), 0.0, 1.0))
+    return float(p[:, :3].std(axis=0).mean() * 1000), float(np.degrees(np.sqrt(np.mean(angle**2))))
 
 
 def _make_rng(seed: int | np.random.SeedSequence | np.random.Generator) -> np.random.Generator:
@@ -178,7 +194,9 @@ def run(objective: Objective, space: SearchSpace, explorer: Explorer, budget: in
         jsonl_bytes, batch = int(st["jsonl_bytes"]), int(st["batch"])
         result = RunResult(episodes=int(st["episodes"]), reached_at=st["reached_at"], successes=st["successes"],
                            rewards=st["rewards"], first_batch_success=st["first_batch_success"],
-                           wall_time_s=st["wall_time_s"], wall_time_to_reach_s=st["wall_time_to_reach_s"])
+                           wall_time_s=st["wall_time_s"], wall_time_to_reach_s=st["wall_time_to_reach_s"],
+                           first_batch_spread_mm=st.get("first_batch_spread_mm", float("nan")),
+                           first_batch_spread_deg=st.get("first_batch_spread_deg", float("nan")))
         log.info("resuming %s at episode %d", log_path, result.episodes)
     elif spath is not None and log_path is not None:
         spath.unlink(missing_ok=True)  # a fresh run: an old state must not vouch for the new log
@@ -214,6 +232,7 @@ def run(objective: Objective, space: SearchSpace, explorer: Explorer, budget: in
                                      "policy_mean": mean, "policy_std": std}, default=_json_default))
         if batch == 0:
             result.first_batch_success = float(np.mean([bool(o.success) for o in outcomes]))
+            result.first_batch_spread_mm, result.first_batch_spread_deg = pose_spread(sample.poses)
         batch += 1
         result.wall_time_s += time.perf_counter() - t0
         if result.reached and result.wall_time_to_reach_s is None:
@@ -231,6 +250,8 @@ def run(objective: Objective, space: SearchSpace, explorer: Explorer, budget: in
                 "stop": rule.state_dict(), "jsonl_bytes": jsonl_bytes, "batch": batch, "episodes": result.episodes,
                 "reached_at": result.reached_at, "successes": result.successes, "rewards": result.rewards,
                 "first_batch_success": result.first_batch_success, "wall_time_s": result.wall_time_s,
-                "wall_time_to_reach_s": result.wall_time_to_reach_s, "space": space.name, "budget": budget})
+                "wall_time_to_reach_s": result.wall_time_to_reach_s, "space": space.name, "budget": budget,
+                "first_batch_spread_mm": result.first_batch_spread_mm,
+                "first_batch_spread_deg": result.first_batch_spread_deg})
     bar.close()
     return result

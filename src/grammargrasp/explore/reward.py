@@ -1,10 +1,14 @@
 """The reward of eq. (23) and the stop rule of eq. (28).
 
-``R = f(quality) - alpha |z^_T - z_T|^2 - beta |z^_G - z_G|^2``. ``f`` is picked by name from
+``R = f(quality) - alpha P_T - beta P_G``, with ``P_T``, ``P_G`` the reconstruction terms
+``|z^_T - z_T|^2`` and ``|z^_G - z_G|^2`` taken in AE3's standardised units as a per-element mean of
+squares (:mod:`.spaces`; about 1 at the latent agent's initial spread). ``f`` is picked by name from
 :data:`QUALITY_FNS`; the default is the identity on the simulator's quality in [0, 1] (which already
-holds the success, stability and force terms). ``alpha`` and ``beta`` are small (0.01) so that, as
-the paper asks, reconstruction does not outweigh grasping at this stage; in the pose space both
-penalty terms are zero.
+holds the success, stability and force terms). ``alpha = beta = 0.005`` comes from a measurement
+(``grammargrasp bench penalty`` on 24 training-split tasks, docs/exploration.md): the largest weight
+that keeps the mean penalty within 10 % of the quality's standard deviation over a batch was 0.0073
+at the least, 0.026 at the median, so 0.005 keeps the rule on every measured task and reconstruction
+never outweighs grasping, as the paper asks. In the pose spaces both terms are zero.
 """
 
 from __future__ import annotations
@@ -30,10 +34,10 @@ QUALITY_FNS: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
 class RewardConfig:
     """Weights of eq. (23)."""
 
-    alpha: float = 0.01
-    """Weight of the target reconstruction term |z^_T - z_T|^2."""
-    beta: float = 0.01
-    """Weight of the gripper reconstruction term |z^_G - z_G|^2."""
+    alpha: float = 0.005
+    """Weight of the target reconstruction term P_T (standardised units; see the module docstring)."""
+    beta: float = 0.005
+    """Weight of the gripper reconstruction term P_G (standardised units)."""
     quality_fn: str = "identity"
     """Name of f in QUALITY_FNS: identity (f = quality) or success_bonus (0.5 success + 0.5 quality)."""
 

@@ -4,6 +4,8 @@
   ``[x, y, z, qw, qx, qy, qz]`` (7 numbers). Before execution the quaternion is re-normalised and made
   canonical (``qw >= 0``) and the position is clipped to the workspace box; the parameters themselves
   are never canonicalised, so the policy sees no discontinuity. Penalties are zero.
+- :class:`ReanchoredPoseSpace`: the same pose, relative to the task's prior pose (position offset,
+  rotation composed on the prior's); rebuilt at a change, so the learned offset moves with the task.
 - :class:`LatentSpace`: a parameter vector is a perturbation ``delta`` of the anchor ``z_C`` (eq. 21);
   ``z_C + delta`` is decoded to a pose by a callable from outside (the Grammarizer: AE3 then AE2,
   eq. 26-27) and the eq. (23) reconstruction terms come from a second callable. A task change
@@ -20,7 +22,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..errors import InputError
-from ..rotations import canonical
+from ..rotations import canonical, quat_multiply
 from .base import SpaceSample
 
 
@@ -107,6 +109,54 @@ class PoseSpace:
         return SpaceSample(finalize_poses(p, self.config.workspace), zeros, zeros.copy())
 
 
+@dataclass(frozen=True, eq=False)
+class ReanchoredPoseSpace:
+    """Parameters = the pose relative to a task's prior pose: ``[dr, q_rel]``; see the module docstring.
+
+    Executed pose: position ``anchor_r + dr`` (target frame), rotation ``anchor_q * q_rel``. The initial
+    policy is centred on no offset (``[0, 0, 0, 1, 0, 0, 0]``) with the pose agent's spread. Left
+    multiplication by a unit quaternion is an isometry of R^4, so the first batch spreads in pose
+    space exactly as the pose agent's does. At a task change the space is rebuilt on the new prior
+    pose and the policy over the offset carries over: the relative transfer the latent agent gets.
+    """
+
+    anchor: np.ndarray
+    """(7,) the task's prior pose [x, y, z, qw, qx, qy, qz]."""
+    config: PoseSpaceConfig = PoseSpaceConfig()
+    """Spread and workspace (``start`` is not used: the mean starts at no offset)."""
+    name: str = "pose-reanchored"
+    """Registry name."""
+
+    def __post_init__(self) -> None:
+        a = np.array(self.anchor, dtype=np.float64).reshape(-1)
+        if a.size != 7 or not np.isfinite(a).all() or np.linalg.norm(a[3:]) < 1e-9:
+            raise InputError("ReanchoredPoseSpace.anchor must be a finite pose with a non-zero quaternion")
+        a[3:] /= np.linalg.norm(a[3:])
+        a.setflags(write=False)
+        object.__setattr__(self, "anchor", a)
+
+    @property
+    def dim(self) -> int:
+        return 7
+
+    def initial_mean(self) -> np.ndarray:
+        return np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+
+    def initial_std(self) -> np.ndarray:
+        return PoseSpace(self.config).initial_std()
+
+    def absolute(self, params: np.ndarray) -> np.ndarray:
+        """(B, 7) relative parameters -> (B, 7) absolute parameters (before normalisation)."""
+        p = _as_batch(params, 7)
+        q = quat_multiply(np.broadcast_to(self.anchor[3:], (len(p), 4)), p[:, 3:])
+        return np.concatenate([self.anchor[None, :3] + p[:, :3], q], axis=1)
+
+    def to_poses(self, params: np.ndarray) -> SpaceSample:
+        p = self.absolute(params)
+        zeros = np.zeros(len(p))
+        return SpaceSample(finalize_poses(p, self.config.workspace), zeros, zeros.copy())
+
+
 @dataclass(frozen=True)
 class LatentSpaceConfig:
     """The z_C perturbation search space of the latent agent."""
@@ -174,12 +224,24 @@ class LatentSpace:
 
 
 class _GrammarizerDecoding:
-    """Decodes each batch once and answers both the pose and the penalty from it."""
+    """Decodes each batch once and answers both the pose and the penalty from it.
+
+    The eq. (23) terms are taken in the standardised units AE3 trains in, as a per-element mean of
+    squares: ``mean_i ((z^_i - z_i) / s_i)^2`` with ``s`` AE3's training-split spread of each element of
+    ``z_GT``. In raw units the fingertip slots (spread ~37 per entry) outweighed the grasp quality
+    (at most 1) about 16:1; standardised, a term is about 1 when the decoded latent is one training
+    spread away, whatever the slot sizes.
+    """
 
     def __init__(self, grammarizer: Any, z_t: np.ndarray, z_g: np.ndarray) -> None:
         self.g = grammarizer
         self.z_t = np.asarray(z_t, dtype=np.float64).reshape(1, -1)
         self.z_g = np.asarray(z_g, dtype=np.float64).reshape(1, -1)
+        std = np.asarray(grammarizer.ae3.z_std.detach().cpu().numpy(), dtype=np.float64).reshape(-1)
+        m_t = self.z_t.shape[1]
+        if std.size != m_t + self.z_g.shape[1]:
+            raise InputError(f"AE3 standardises {std.size} latent elements, the pair has {m_t + self.z_g.shape[1]}")
+        self.std_t, self.std_g = std[None, :m_t], std[None, m_t:]
         self._key: bytes | None = None
         self._out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -189,8 +251,8 @@ class _GrammarizerDecoding:
         if key != self._key:
             d = self.g.decode(z, voxels=False)  # the pose and latents only: skips both voxel decoders
             pose = np.asarray(d.pose, dtype=np.float64)
-            pt = np.sum((np.asarray(d.z_t, dtype=np.float64) - self.z_t) ** 2, axis=1)
-            pg = np.sum((np.asarray(d.z_g, dtype=np.float64) - self.z_g) ** 2, axis=1)
+            pt = np.mean(((np.asarray(d.z_t, dtype=np.float64) - self.z_t) / self.std_t) ** 2, axis=1)
+            pg = np.mean(((np.asarray(d.z_g, dtype=np.float64) - self.z_g) / self.std_g) ** 2, axis=1)
             self._key, self._out = key, (pose, pt, pg)
         assert self._out is not None
         return self._out
@@ -205,11 +267,13 @@ class _GrammarizerDecoding:
 
 def grammarizer_callables(grammarizer: Any, z_t: np.ndarray, z_g: np.ndarray) -> tuple[PoseDecoder, LatentPenalty]:
     """(decode, penalty) for a LatentSpace from an object whose ``decode(z_C)`` on numpy input returns
-    ``.pose`` (B, 7), ``.z_t`` (B, m_T) and ``.z_g`` (B, m_G) -- the Grammarizer does; ``z_t``, ``z_g`` are
-    the true encodings of the anchored pair. Each batch is decoded once."""
+    ``.pose`` (B, 7), ``.z_t`` (B, m_T) and ``.z_g`` (B, m_G) and whose ``ae3.z_std`` holds AE3's per-element
+    spread of ``z_GT`` -- the Grammarizer does; ``z_t``, ``z_g`` are the true encodings of the anchored
+    pair. Each batch is decoded once; the penalty is in standardised units (see _GrammarizerDecoding)."""
     d = _GrammarizerDecoding(grammarizer, z_t, z_g)
     return d.pose, d.penalties
 
 
-SPACES: dict[str, Callable[..., Any]] = {"pose": PoseSpace, "latent": LatentSpace}
+SPACES: dict[str, Callable[..., Any]] = {"pose": PoseSpace, "pose-reanchored": ReanchoredPoseSpace,
+                                         "latent": LatentSpace}
 """Search spaces by name."""

@@ -1,110 +1,23 @@
-"""Statistics and figures of the adaptation protocol.
+"""Learning curves of the adaptation protocol (the survival statistics are in :mod:`.survival`).
 
-- Episodes (and wall time) to eq. (28) per agent and phase, over the runs that reached it, with the
-  number censored at the cap beside them; ``*_censored_as_cap`` figures count a censored run as its cap
-  and are labelled as such (a biased figure, kept for comparison only).
-- The improvement ``1 - mean(latent) / mean(baseline)`` (a ratio of means, as "35.8 % faster" reads),
-  over the (pair, seed) units where both agents reached the criterion, with a seeded paired percentile
-  bootstrap 95% interval: units are resampled with replacement, both agents' values travelling together.
-- Zero-shot success: the success rate of the first batch after the change.
-- Learning curves: the sliding-window success rate per episode (a run that stopped keeps its last
-  value, "carried forward") with the mean and the 25-75 % band across runs, and the fraction of runs that
-  reached the criterion by each episode (exact under censoring at a common cap).
+The sliding-window success rate per episode (a run that stopped keeps its last value, "carried
+forward") with the mean and the 25-75 % band across runs, and the fraction of runs that reached the
+criterion by each episode (exact under censoring at a common cap).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..atomic import atomic_output
 from .adapt import AdaptRecord, PhaseRecord
-
-
-@dataclass(frozen=True)
-class Interval:
-    """A point estimate with its bootstrap interval."""
-
-    value: float
-    """The statistic on the data as observed."""
-    low: float
-    """Lower end of the interval."""
-    high: float
-    """Upper end of the interval."""
-    n: int
-    """Units (paired observations) it rests on."""
-
-
-def paired_bootstrap_improvement(baseline: Sequence[float], candidate: Sequence[float], rng: np.random.Generator,
-                                 n_boot: int = 2000, level: float = 0.95) -> Interval:
-    """``1 - mean(candidate) / mean(baseline)`` with a paired percentile bootstrap interval."""
-    b = np.asarray(baseline, dtype=np.float64)
-    c = np.asarray(candidate, dtype=np.float64)
-    if b.shape != c.shape or b.ndim != 1:
-        raise InputError(f"paired samples must be two equal 1-D arrays, got {b.shape} and {c.shape}")
-    if len(b) == 0:
-        return Interval(float("nan"), float("nan"), float("nan"), 0)
-    if not b.mean() > 0:
-        raise InputError("the baseline's mean must be positive")
-    idx = rng.integers(0, len(b), size=(n_boot, len(b)))  # (n_boot, n) resampled units
-    stats = 1.0 - c[idx].mean(axis=1) / b[idx].mean(axis=1)
-    lo, hi = np.quantile(stats, [(1 - level) / 2, (1 + level) / 2])
-    return Interval(float(1.0 - c.mean() / b.mean()), float(lo), float(hi), len(b))
 
 
 def _phase(r: AdaptRecord, phase: int) -> PhaseRecord:
     return r.phase1 if phase == 1 else r.phase2
-
-
-def _agent_phase_summary(recs: Sequence[AdaptRecord], phase: int) -> dict[str, Any]:
-    ph = [_phase(r, phase) for r in recs]
-    done = [p for p in ph if p.reached]
-    eps = np.array([p.reached_at for p in done], dtype=np.float64)
-    wall = np.array([p.wall_time_to_reach_s for p in done], dtype=np.float64)
-    capped = np.array([p.reached_at if p.reached else p.cap for p in ph], dtype=np.float64)
-    nan = float("nan")
-    return {
-        "runs": len(ph), "reached": len(done), "censored": len(ph) - len(done),
-        "episodes_mean": float(eps.mean()) if len(eps) else nan,
-        "episodes_median": float(np.median(eps)) if len(eps) else nan,
-        "episodes_mean_censored_as_cap": float(capped.mean()) if len(capped) else nan,
-        "wall_time_s_mean": float(wall.mean()) if len(wall) else nan,
-        "first_batch_success_mean": float(np.mean([p.first_batch_success for p in ph])) if ph else nan,
-    }
-
-
-def summarize(records: Sequence[AdaptRecord], baseline: str = "pose", candidate: str = "latent", seed: int = 0,
-              n_boot: int = 2000) -> dict[str, Any]:
-    """Per agent, per phase and change kind, plus the paired improvements of ``candidate`` over ``baseline``."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
-    out: dict[str, Any] = {"agents": {}, "improvement": {}}
-    kinds = ["all"] + sorted({r.kind for r in records})
-    for agent in sorted({r.agent for r in records}):
-        mine = [r for r in records if r.agent == agent]
-        out["agents"][agent] = {k: {f"phase{ph}": _agent_phase_summary([r for r in mine if k in ("all", r.kind)], ph)
-                                    for ph in (1, 2)} for k in kinds}
-    by_unit = {(r.agent, r.pair, r.seed): r for r in records}
-    units = sorted({(r.pair, r.seed) for r in records if r.agent == baseline} &
-                   {(r.pair, r.seed) for r in records if r.agent == candidate})
-    for k in kinds:
-        for ph in (1, 2):
-            pairs = [(_phase(by_unit[(baseline, *u)], ph), _phase(by_unit[(candidate, *u)], ph)) for u in units
-                     if k in ("all", by_unit[(baseline, *u)].kind)]
-            both = [(b, c) for b, c in pairs if b.reached and c.reached]
-            iv = paired_bootstrap_improvement([b.reached_at for b, _ in both], [c.reached_at for _, c in both],
-                                              rng, n_boot)
-            capped = paired_bootstrap_improvement([b.reached_at or b.cap for b, _ in pairs],
-                                                  [c.reached_at or c.cap for _, c in pairs], rng, n_boot)
-            out["improvement"][f"{k}/phase{ph}"] = {
-                "improvement": iv.value, "ci95_low": iv.low, "ci95_high": iv.high, "units_both_reached": iv.n,
-                "units_excluded_censored": len(pairs) - len(both),
-                "improvement_censored_as_cap": capped.value, "ci95_low_censored_as_cap": capped.low,
-                "ci95_high_censored_as_cap": capped.high}
-    return out
 
 
 def rolling_success(successes: Sequence[bool], window: int, length: int) -> np.ndarray:
@@ -152,6 +65,7 @@ def plot_curves(records: Sequence[AdaptRecord], path: str | Path, window: int = 
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return path

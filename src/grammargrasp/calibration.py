@@ -1,0 +1,57 @@
+"""The scale of the eq. (23) penalty against the grasp quality, measured on the simulator.
+
+The latent agent's reward is ``f(quality) - alpha P_T - beta P_G`` (eq. 23), with the penalties in
+AE3's standardised units (per-element mean of squares, :mod:`.explore.spaces`). For the penalty to
+keep decoded latents plausible without outweighing grasping, its mean at the exploration spread the
+agent starts with must stay small beside how much the quality varies within a batch: the project's
+rule is ``mean(alpha P_T + beta P_G) <= 10 % of std(quality)`` over one batch. :func:`penalty_scale`
+measures, per task, the batch's mean ``P_T`` and ``P_G`` and ``std(quality)`` at the matched spread,
+and the largest common weight ``alpha = beta`` the rule allows; ``grammargrasp bench penalty``
+reports them over tasks of the training split (never the test split: the weights are chosen there).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .experiments import Task, TaskWorld
+
+RULE = 0.10
+"""The mean penalty may be at most this share of the quality's standard deviation over a batch."""
+
+
+def penalty_scale(world: TaskWorld, tasks: Sequence[Task], batch: int, rng: np.random.Generator) -> list[dict]:
+    """Per task: the mean standardised penalties, the quality's std and the largest alpha = beta of RULE,
+    over ``batch`` latent perturbations drawn at the task's matched initial spread and run in MuJoCo."""
+    rows = []
+    for task in tasks:
+        space = world.latent_space(task)
+        delta = space.initial_std()[None, :] * rng.standard_normal((batch, space.dim))  # (B, m_C)
+        sample = space.to_poses(delta)
+        outcomes = world.objective(task)(sample.poses)
+        quality = np.array([o.quality for o in outcomes])
+        pt, pg = float(np.mean(sample.target_penalty)), float(np.mean(sample.gripper_penalty))
+        sd = float(quality.std())
+        rows.append({"target": task.target, "fingertip": task.fingertip, "penalty_target_mean": pt,
+                     "penalty_gripper_mean": pg, "quality_std": sd,
+                     "success_rate": float(np.mean([o.success for o in outcomes])),
+                     "max_weight": RULE * sd / (pt + pg) if pt + pg > 0 else float("inf")})
+    return rows
+
+
+def summarize_scale(rows: Sequence[dict]) -> dict:
+    """Over the tasks whose batch varied in quality: the spread of max_weight and the raw ratio."""
+    varied = [r for r in rows if r["quality_std"] > 0]
+    w = np.array([r["max_weight"] for r in varied])
+    ratio = np.array([(r["penalty_target_mean"] + r["penalty_gripper_mean"]) / r["quality_std"] for r in varied])
+    nan = float("nan")
+    return {"tasks": len(rows), "tasks_with_quality_spread": len(varied),
+            "max_weight_min": float(w.min()) if len(w) else nan,
+            "max_weight_p10": float(np.quantile(w, 0.1)) if len(w) else nan,
+            "max_weight_median": float(np.median(w)) if len(w) else nan,
+            "unweighted_penalty_over_quality_std_median": float(np.median(ratio)) if len(ratio) else nan,
+            "penalty_target_mean": float(np.mean([r["penalty_target_mean"] for r in rows])),
+            "penalty_gripper_mean": float(np.mean([r["penalty_gripper_mean"] for r in rows])),
+            "quality_std_mean": float(np.mean([r["quality_std"] for r in rows]))}
