@@ -19,7 +19,6 @@ import signal
 import subprocess
 import threading
 from collections.abc import Callable, Mapping
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import h5py
@@ -29,6 +28,7 @@ from tqdm import tqdm
 from . import __version__
 from .atomic import atomic_output
 from .errors import InputError
+from .parallel import check_backend, map_unordered
 
 FORMAT_VERSION = 1
 log = logging.getLogger(__name__)
@@ -98,18 +98,22 @@ def generate(
     overwrite: bool = False,
     attrs: Mapping[str, object] | None = None,
     progress: bool = True,
+    backend: str = "process",
 ) -> Path:
     """Generate a dataset of ``n_units`` units into the HDF5 file ``out`` and return its path.
 
     ``chunk_fn(config, start, stop, seed)`` computes units ``start..stop-1`` and returns arrays keyed
     by HDF5 path (``"parts/class_id"``, ``"samples/voxels"``...); arrays of one key concatenate along
     axis 0 across chunks. ``config`` must be JSON-serialisable and fully determine the content.
+    Chunks run in this process (``workers=1``), on ``workers`` processes, or on Ray (``backend="ray"``,
+    :mod:`.parallel`); each chunk is saved as soon as it arrives, whatever the order.
     """
     out = Path(out)
     if n_units <= 0:
         raise InputError(f"count must be positive, got {n_units}")
     if workers <= 0:
         raise InputError(f"--workers must be positive, got {workers}")
+    check_backend(backend, workers)
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists: pass --overwrite to replace it, or choose another --out")
     if not out.parent.exists():
@@ -141,20 +145,12 @@ def generate(
                desc=f"{kind} -> {out.name}", disable=not progress, dynamic_ncols=True)
     with _sigterm_interrupts():
         try:
-            if workers == 1:
-                for job in todo:
-                    index, arrays = _run_chunk(job)
-                    _save_chunk(partial, index, arrays)
-                    bar.update(job[4] - job[3])
-            else:
-                pool = ProcessPoolExecutor(max_workers=workers)
-                try:
-                    sizes = {job[2]: job[4] - job[3] for job in todo}
-                    for index, arrays in pool.map(_run_chunk, todo, chunksize=1):
-                        _save_chunk(partial, index, arrays)
-                        bar.update(sizes[index])
-                finally:  # on an interrupt: drop queued chunks, let running ones end, keep saved ones
-                    pool.shutdown(wait=True, cancel_futures=True)
+            # on an interrupt: no new chunks start, running ones end, saved ones are kept
+            run_on = "serial" if workers == 1 and backend != "ray" else backend
+            for job, (index, arrays) in map_unordered(_run_chunk, todo, run_on, workers,
+                                                      describe=lambda j: f"chunk {j[2]} (units {j[3]}-{j[4] - 1})"):
+                _save_chunk(partial, index, arrays)
+                bar.update(job[4] - job[3])
         finally:
             bar.close()
     _assemble(out, partial, [i for i, _, _ in spans], kind, config, seed, attrs or {}, overwrite)
@@ -220,6 +216,7 @@ def create_dataset(f: h5py.File, key: str, shape: tuple, dtype, resizable: bool 
     """A gzip-compressed, chunked dataset with no timestamps (same content -> same bytes)."""
     row = int(np.prod(shape[1:])) if len(shape) > 1 else 1
     rows = max(1, min(shape[0] or 1, (1 << 18) // max(row, 1)))
+    resizable = resizable or shape[0] == 0  # an empty dataset can only be chunked with an open first axis
     return f.create_dataset(
         key, shape=shape, dtype=dtype, chunks=(rows, *shape[1:]), compression="gzip",
         compression_opts=4, shuffle=True, track_times=False,

@@ -1,4 +1,4 @@
-"""``grammargrasp data targets|fingertips|import-mesh``: make the datasets."""
+"""``grammargrasp data targets|fingertips|grasps|import-mesh``: make the datasets."""
 
 from __future__ import annotations
 
@@ -59,11 +59,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
     m.set_defaults(func=_import_mesh)
 
-    try:
-        from .data_fingertips import register_fingertips
-    except ImportError:  # the fingertip stage is optional until installed
-        return
+    from .data_fingertips import register_fingertips
+    from .data_grasps import register_grasps
+
     register_fingertips(dsub)
+    register_grasps(dsub)
 
 
 def _write_json(path: Path | None, summary: dict) -> None:

@@ -170,18 +170,28 @@ def run_episode(scene: Scene, pose: object, environment: Environment | None = No
                         wall_time_s=time.perf_counter() - t0, **result)
 
 
-def _episode(scene: Scene, p: np.ndarray, st: _Stepper, out: dict) -> None:
-    cfg, d = scene.config, scene.data
-    origin = np.array([0.0, 0.0, scene.rest_height])
-    grasp, quat = origin + p[:3], p[3:]
-    approach = _rotmat(quat)[:, 2]
-    pre = grasp - cfg.pregrasp_distance * approach
-    for where in (grasp, pre):  # open fingers; the last reset (pre-grasp) is the episode's start
-        scene.reset(where, quat)
+def start_collides(scene: Scene, pose: np.ndarray) -> bool:
+    """True if the open hand at ``pose`` (a validated 7-vector) or at its pre-grasp point penetrates the
+    part or the table beyond the tolerance: the episode would fail at once as start_in_collision. Leaves
+    the scene reset at the pre-grasp point (the episode's start). No physics step is taken."""
+    cfg = scene.config
+    grasp = np.array([0.0, 0.0, scene.rest_height]) + pose[:3]
+    pre = grasp - cfg.pregrasp_distance * _rotmat(pose[3:])[:, 2]
+    for where in (grasp, pre):
+        scene.reset(where, pose[3:])
         hand_part, hand_table, _ = scene.penetrations()
         if max(hand_part, hand_table) > cfg.collision_tolerance:
-            out["failure_reason"] = oc.START_COLLISION
-            return
+            return True
+    return False
+
+
+def _episode(scene: Scene, p: np.ndarray, st: _Stepper, out: dict) -> None:
+    cfg, d = scene.config, scene.data
+    grasp, quat = np.array([0.0, 0.0, scene.rest_height]) + p[:3], p[3:]
+    pre = grasp - cfg.pregrasp_distance * _rotmat(quat)[:, 2]
+    if start_collides(scene, p):  # open fingers; the scene is left at the pre-grasp point, the start
+        out["failure_reason"] = oc.START_COLLISION
+        return
     com0 = d.xipos[scene.part_body].copy()
     hq, pq = scene.hand_qadr, scene.part_qadr
     # approach and close

@@ -85,6 +85,14 @@ class GraspEvaluator:
         refs = [self._actors[i % self.workers].run.remote(arr[c], seeds[c]) for i, c in enumerate(chunks)]
         return [o for r in ray.get(refs) for o in r]
 
+    def starts_in_collision(self, poses: Sequence | np.ndarray) -> np.ndarray:
+        """(N,) bool: which poses would fail at once as start_in_collision (no physics; serial backend)."""
+        from .episode import start_collides
+
+        if self._scene is None:
+            raise InputError("starts_in_collision needs the serial backend")
+        return np.array([start_collides(self._scene, p) for p in _as_poses(poses, self.config)], dtype=bool)
+
     def close(self) -> None:
         """Stop the workers."""
         if self._pool is not None:
