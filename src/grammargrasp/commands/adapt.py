@@ -66,7 +66,15 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
     plot_km(records, out / "km.png", threshold=threshold)
     plot_curves(records, out / "curves.png", window=window, threshold=threshold)
     table = adaptation_table(summary)
-    write_text(out / "adapt.md", f"# Adaptation experiment\n\n{table}\n\n![Kaplan-Meier](km.png)\n")
+    head = ""
+    if settings is not None:
+        split = settings.get("split", "?")
+        head = (f"Change pairs from the autoencoders' **{split}** split"
+                f"{' (parts and designs the weights never saw)' if split == 'test' else ''}; "
+                f"{settings.get('pairs_per_kind')} pairs of each change x {settings.get('seeds')} seeds, agents "
+                f"{', '.join(settings.get('agents', []))}, window M = {settings.get('window')}, "
+                f"{settings.get('threshold')} success, cap {settings.get('budget')} episodes per phase.\n\n")
+    write_text(out / "adapt.md", f"# Adaptation experiment\n\n{head}{table}\n\n![Kaplan-Meier](km.png)\n")
     if json_path is not None:
         write_text(json_path, text)
     return {"summary": summary, "table": table}

@@ -132,8 +132,8 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
              "## Table I: the paper's figures beside ours", "", table_one(ae, summary), "",
              "Accuracy is the paper's measure (share of elements within tolerance: voxels at 0.5, continuous "
              "values within 5%); IoU and pose errors are ours (docs/autoencoders.md).", "",
-             "## Adaptation after a change", "", "Change pairs from the autoencoders' held-out test split.", "",
-             adapt_md.strip().replace("](km.png)", "](adapt/km.png)"), "", "![learning curves](adapt/curves.png)", "",
+             "## Adaptation after a change", "", adapt_md.strip().replace("](km.png)", "](adapt/km.png)"), "",
+             "![learning curves](adapt/curves.png)", "",
              "## Time per stage (this machine)", "", "| stage | seconds |", "| --- | --- |",
              *[f"| {k} | {v:.0f} |" for k, v in times.items()], f"| total | {total:.0f} |", ""]
     return write_text(out / "report.md", "\n".join(lines))

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_output
 from .adapt import AdaptRecord, PhaseRecord
 
 
@@ -37,6 +36,8 @@ def plot_curves(records: Sequence[AdaptRecord], path: str | Path, window: int = 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from ..plots import save
 
     agents = sorted({r.agent for r in records})
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex="col")
@@ -63,9 +64,5 @@ def plot_curves(records: Sequence[AdaptRecord], path: str | Path, window: int = 
         axes[0, col].legend(loc="lower right", fontsize=8)
     fig.suptitle("Adaptation: mean and 25-75 % band across runs (stopped runs carried forward)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return save(fig, path)

@@ -29,7 +29,6 @@ from typing import Any
 
 import numpy as np
 
-from ..atomic import atomic_output
 from ..errors import InputError
 from .adapt import AdaptRecord, PhaseRecord
 
@@ -255,6 +254,8 @@ def plot_km(records: Sequence[AdaptRecord], path, threshold: float = 0.8):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..plots import save
+
     agents = sorted({r.agent for r in records})
     kinds = sorted({r.kind for r in records})
     fig, axes = plt.subplots(2, len(kinds), figsize=(5.5 * len(kinds), 7), squeeze=False, sharey=True)
@@ -278,9 +279,5 @@ def plot_km(records: Sequence[AdaptRecord], path, threshold: float = 0.8):
             ax.legend(loc="lower right", fontsize=8)
     fig.suptitle("Episodes to 80 % success, censored at the cap: Kaplan-Meier with 95 % bands")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return save(fig, path)

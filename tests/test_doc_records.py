@@ -1,0 +1,21 @@
+"""The committed records of docs/adapt-shipped.md regenerate its tables exactly (no simulation)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("folder", ["adapt-paper"])
+def test_the_docs_tables_come_from_the_committed_records(folder):
+    from grammargrasp.explore import summarize
+    from grammargrasp.explore.adapt import read_records
+    from grammargrasp.report import adaptation_table
+
+    records = read_records(ROOT / "docs" / "data" / folder / "records.jsonl")
+    assert len(records) == 600  # 20 pairs of each change x 5 seeds x 3 agents
+    table = adaptation_table(summarize(records))
+    assert table in (ROOT / "docs" / "adapt-shipped.md").read_text()
