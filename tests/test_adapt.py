@@ -10,10 +10,8 @@ import pytest
 from grammargrasp.errors import InputError
 from grammargrasp.explore import (
     AdaptConfig,
-    AdaptRecord,
     Agent,
     ChangePair,
-    PhaseRecord,
     PoseSpace,
     StopConfig,
     plot_curves,

@@ -9,7 +9,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("folder", ["adapt-paper"])
+@pytest.mark.parametrize("folder", ["adapt-paper", "adapt-paper-m10"])
 def test_the_docs_tables_come_from_the_committed_records(folder):
     from grammargrasp.explore import summarize
     from grammargrasp.explore.adapt import read_records

@@ -101,6 +101,9 @@ def test_explore_command_finds_and_writes_the_best_grasp(files, tmp_path):
     again = run_cli("explore", "--target", f"{files['targets']}:0", "--weights", str(files["weights"]), "--out",
                     str(tmp_path / "run"))
     assert again.returncode == 2 and "--resume" in again.stderr
+    other = run_cli("explore", "--target", f"{files['targets']}:7", "--fingertip", "flat", "--weights",
+                    str(files["weights"]), "--budget", "20", "--seed", "3", "--out", str(tmp_path / "run"), "--resume")
+    assert other.returncode == 2 and "other settings (seed, target)" in other.stderr  # issue 11.1
     trimesh.creation.box((10, 10, 10)).export(tmp_path / "wide.stl")  # fits the grid, not the hand
     wide = run_cli("explore", "--target", str(tmp_path / "wide.stl"), "--units", "cm", "--weights",
                    str(files["weights"]), "--out", str(tmp_path / "w"))
@@ -283,3 +286,33 @@ def test_latent_noise_is_matched_to_the_pose_agents_in_pose_space():
     p = decode(z + s * e)
     pos, quat = p[:, :3].std(axis=0).mean() / 0.01, p[:, 3:].std(axis=0).mean() / 0.1
     assert max(pos, quat) == pytest.approx(1.0, rel=1e-3)  # the tighter of the two limits binds
+
+
+def test_adapt_killed_mid_run_resumes_to_the_same_records(files, tmp_path):
+    """kill -9 of `adapt --workers 2` mid-run, then the same command: the records of an uninterrupted run."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from conftest import run_cli
+
+    full = run_cli(*_adapt_args(files, tmp_path / "full", "--seeds", "2", "--changes", "gripper,target",
+                                "--split", "all"))
+    assert full.returncode == 0, full.stderr
+    args = _adapt_args(files, tmp_path / "cut", "--seeds", "2", "--changes", "gripper,target", "--split", "all",
+                       "--workers", "2")
+    proc = subprocess.Popen([sys.executable, "-m", "grammargrasp", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    records = tmp_path / "cut" / "records.jsonl"
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        if records.exists() and len(records.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert len(records.read_text().splitlines()) < 12  # killed before the end
+    again = run_cli(*args)
+    assert again.returncode == 0, again.stderr
+    assert records.read_bytes() == (tmp_path / "full" / "records.jsonl").read_bytes()

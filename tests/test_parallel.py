@@ -58,7 +58,7 @@ def test_a_dead_worker_is_retried_once(tmp_path):
 def test_a_worker_that_dies_twice_is_reported_and_the_rest_delivered():
     got = []
     with pytest.raises(RunsFailed, match="run 1") as err:
-        for item, r in map_unordered(always_die, range(4), "process", 2, describe=lambda x: f"run {x}"):
+        for _item, r in map_unordered(always_die, range(4), "process", 2, describe=lambda x: f"run {x}"):
             got.append(r)
     assert err.value.names == ["run 1"]
     assert {0, 2, 3} <= set(got)  # an innocent run in flight with it may be retried, never lost
@@ -97,3 +97,47 @@ def test_missing_ray_is_a_clear_error():
             check_backend("ray", 2)
     else:
         check_backend("ray", 2)  # installed: accepted
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return not (stat.exists() and stat.read_text().split(")")[-1].split()[0] == "Z")  # a zombie is gone
+
+
+@pytest.mark.parametrize("pool", ["simulator", "runner"])
+def test_workers_exit_when_their_parent_is_killed(pool, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = {
+        "simulator": "from grammargrasp.sim import GraspEvaluator, SimTarget, box_mesh\n"
+                     "ev = GraspEvaluator(SimTarget(box_mesh(0.05)), 'flat', backend='process', workers=2)\n"
+                     "ev.evaluate([[0, 0, 0, 0, 1, 0, 0]] * 2)\n"
+                     "pids = [p.pid for p in ev._pool._processes.values()]\n",
+        "runner": "import time\nfrom grammargrasp.parallel import map_unordered\n"
+                  "it = map_unordered(time.sleep, [60, 60], 'process', 2)\n"
+                  "import threading; threading.Thread(target=lambda: list(it), daemon=True).start()\n"
+                  "time.sleep(8)\nimport multiprocessing as mp\n"
+                  "pids = [c.pid for c in mp.active_children()]\n",
+    }[pool]
+    out = tmp_path / "pids"
+    code = script + f"open({str(out)!r}, 'w').write(' '.join(map(str, pids)))\nimport time; time.sleep(120)\n"
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    deadline = time.time() + 120
+    while not (out.exists() and out.read_text()) and time.time() < deadline:
+        assert proc.poll() is None, "the script failed before starting its workers"
+        time.sleep(0.2)
+    pids = [int(p) for p in out.read_text().split()]
+    assert len(pids) == 2 and all(_alive(p) for p in pids)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 15
+    while any(_alive(p) for p in pids) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in pids), "workers outlived their killed parent"

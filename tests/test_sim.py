@@ -285,3 +285,15 @@ def test_bench_sim_smoke(tmp_path):
     r = bench_sim(tmp_path / "b.json", episodes=4)
     assert r["episodes_per_s_1_worker"] > 0 and r["episode_to_raw_ratio"] is not None
     assert (tmp_path / "b.json").exists()
+
+
+def test_grasp_command_takes_a_pose_that_starts_with_a_minus_sign(tmp_path):
+    """The demo prints poses such as [-0.015, -0.005, ...]; pasting one back must work (issue 11.4)."""
+    from conftest import run_cli
+
+    proc = run_cli("grasp", "--target", "box:0.05", "--fingertip", "flat", "--pose", "-0.005,-0.002,0.0,0,1,0,0",
+                   "--json", str(tmp_path / "g.json"))
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    assert json.loads((tmp_path / "g.json").read_text())["success"] in (True, False)

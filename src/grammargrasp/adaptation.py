@@ -109,7 +109,8 @@ class WorldSpec:
         from . import weights
 
         self.check_readable()
-        return TaskWorld(self.targets, self.fingertips, weights.load(self.weights)[0])
+        # scenes of up to 16 tasks stay compiled: runs arrive in any order (longest first), not pair by pair
+        return TaskWorld(self.targets, self.fingertips, weights.load(self.weights)[0], max_scenes=16)
 
 
 @dataclass(frozen=True)
@@ -224,7 +225,8 @@ def run_experiment(spec: WorldSpec, config: AdaptExperiment, out: Path, training
     log_dir = str(out / "episodes") if episode_logs else None
     jobs = [AdaptJob(spec, i, p, s, a, config.explorer, adapt, log_dir) for i, p in enumerate(pairs)
             for s in range(config.seeds) for a in config.agents]
-    todo = [j for j in jobs if j.key not in done]
+    # longest first (the latent agent's runs: decoding, more episodes), so no worker idles at the end
+    todo = sorted((j for j in jobs if j.key not in done), key=lambda j: j.agent != "latent")
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=f"adapt ({backend}, {workers} worker(s))",
                unit="run", disable=not progress)
     try:

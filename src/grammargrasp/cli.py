@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 
 from .errors import InputError
@@ -52,9 +53,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+NUMBER_LIST = re.compile(r"^-\.?\d[\d.eE+-]*(,[-+]?[\d.eE+-]+)+$")
+"""A comma-separated list of numbers that starts with a minus sign, e.g. ``-0.015,-0.005,0.01``."""
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``--opt -0.01,0.02`` -> ``--opt=-0.01,0.02``: argparse reads a comma-separated value that starts
+    with a minus sign as an option; the poses the commands print start that way (a single negative
+    number argparse handles itself)."""
+    out: list[str] = []
+    for a in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and NUMBER_LIST.match(a):
+            out[-1] = f"{out[-1]}={a}"
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(message)s")
     if not getattr(args, "func", None):
         parser.print_help()

@@ -83,6 +83,7 @@ class TaskWorld:
         self._tips: dict[int, Fingertip] = {}
         self._scenes: OrderedDict[Task, GraspEvaluator] = OrderedDict()
         self._codes: dict[Task, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._spaces: dict[Task, LatentSpace] = {}
 
     def target(self, i: int) -> TargetSample:
         if i not in self._targets:
@@ -129,7 +130,10 @@ class TaskWorld:
         return self._codes[task]
 
     def latent_space(self, task: Task) -> LatentSpace:
-        return latent_space(self.grammarizer, *self.encode(task), self.start_pose(task))
+        """The task's latent space (anchored, spread matched), built once: anchoring costs ~0.4 s a task."""
+        if task not in self._spaces:
+            self._spaces[task] = latent_space(self.grammarizer, *self.encode(task), self.start_pose(task))
+        return self._spaces[task]
 
     def pose_space(self, task: Task) -> PoseSpace:
         return PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in self.start_pose(task))))

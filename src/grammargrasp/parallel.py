@@ -5,8 +5,9 @@ Each item is one whole, self-contained run (for ``adapt``: one (pair, seed, agen
 so results never depend on scheduling; the caller writes them in a fixed order.
 
 - ``serial``: one after another in this process.
-- ``process``: ``workers`` spawned processes (spawn, not fork: the parent may hold live torch/OpenMP
-  threads). At most ``workers`` items are in flight, so when a worker dies the items it may have held
+- ``process``: ``workers`` processes, forked on Linux while this process has not imported torch (fast
+  to start), spawned otherwise (a fork of a process with live torch/OpenMP threads can deadlock). At
+  most ``workers`` items are in flight, so when a worker dies the items it may have held
   are known: each is retried once on a fresh pool, then reported failed. A worker exits when its parent
   dies (it polls its parent's pid), so a ``kill -9`` of the command leaves no orphans.
 - ``ray``: tasks on a Ray cluster (``address="auto"`` joins a running one, None starts a local
@@ -58,7 +59,9 @@ def check_backend(backend: str, workers: int, address: str | None = None) -> Non
             raise InputError("the ray backend needs Ray: pip install -e '.[ray]' (or use --backend process)") from None
 
 
-def _watch_parent(parent: int) -> None:
+def watch_parent(parent: int) -> None:
+    """In a worker: exit within a second of the parent process ``parent`` dying (it polls its parent pid)."""
+
     def loop() -> None:
         while True:
             time.sleep(1.0)
@@ -69,7 +72,7 @@ def _watch_parent(parent: int) -> None:
 
 
 def _worker_init(parent: int, initializer: Callable[[], None] | None) -> None:
-    _watch_parent(parent)
+    watch_parent(parent)
     if initializer is not None:
         initializer()
 
@@ -106,7 +109,9 @@ def _process_map(fn, items, workers, describe, initializer):
     attempts = {i: 0 for i in range(len(items))}
     pending = list(range(len(items)))
     failed: list[str] = []
-    ctx = mp.get_context("spawn")
+    import sys
+
+    ctx = mp.get_context("fork" if sys.platform.startswith("linux") and "torch" not in sys.modules else "spawn")
     while pending:
         broken: list[int] = []
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,

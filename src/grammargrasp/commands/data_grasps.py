@@ -23,7 +23,7 @@ def register_grasps(dsub: argparse._SubParsersAction) -> None:
         "after a kill (rerun the same command), deterministic for a seed.")
     g.add_argument("--targets", required=True, type=Path, help="target dataset (.h5)")
     g.add_argument("--fingertips", required=True, type=Path, help="fingertip dataset (.h5)")
-    g.add_argument("--pairs", type=int, default=8000, help="pairs (default 8000: about an hour on 2 cores)")
+    g.add_argument("--pairs", type=int, default=4000, help="pairs (default 4000: about an hour on 2 cores)")
     g.add_argument("--candidates", type=int, default=64, help="candidate poses per pair (default 64)")
     g.add_argument("--mix", default="0.5,0.3,0.2",
                    help="shares of antipodal, top-down and random candidates (default 0.5,0.3,0.2)")

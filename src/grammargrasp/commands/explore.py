@@ -59,7 +59,20 @@ def explore_command(args: argparse.Namespace) -> dict:
     log = args.out / "episodes.jsonl"
     if log.exists() and not args.resume:
         raise InputError(f"{args.out} already holds a run: pass --resume to continue it, or choose another --out")
+    settings = {"target": args.target, "units": args.units, "fingertip": args.fingertip, "space": args.space,
+                "weights": args.weights, "explorer": args.explorer, "budget": args.budget, "seed": args.seed,
+                "environment": None if env is None else list(env.vector) + [env.gravity]}
+    settings_file = args.out / "settings.json"
+    if args.resume and settings_file.exists():
+        old = json.loads(settings_file.read_text())
+        differ = sorted(k for k in settings if old.get(k) != settings[k])
+        if differ:
+            raise InputError(f"{args.out} holds a run with other settings ({', '.join(differ)}): resume with the "
+                             "same settings, or choose another --out")
     args.out.mkdir(parents=True, exist_ok=True)
+    if not settings_file.exists() or not args.resume:
+        with atomic_output(settings_file) as tmp:
+            tmp.write_text(json.dumps(settings, indent=1))
     r = explore_part(sample, tip, grammarizer, args.space, args.explorer, args.budget, args.seed, env, log,
                      resume=args.resume, backend="process" if args.workers > 1 else "serial", workers=args.workers)
     result = {"target": sample.source, "fingertip": args.fingertip, "space": args.space, "explorer": args.explorer,

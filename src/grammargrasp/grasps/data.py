@@ -37,7 +37,7 @@ class GraspDataConfig:
     """Target dataset (.h5), absolute path."""
     fingertips: str
     """Fingertip dataset (.h5), absolute path."""
-    pairs: int = 8000
+    pairs: int = 4000
     """(target sample, fingertip design) pairs."""
     candidates: int = 64
     """Candidate poses per pair."""

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..environment import Environment
 from ..errors import InputError
+from ..parallel import watch_parent
 from .config import DEFAULT_CONFIG, EpisodeConfig
 from .episode import run_episode, validate_pose
 from .hand import FingertipGeometry, resolve_fingertip
@@ -58,9 +59,9 @@ class GraspEvaluator:
         elif self.backend == "process":
             ctx = _context(start_method)
             if ctx.get_start_method() == "fork":  # compile here; forked workers inherit it unpickled
-                init, args = _adopt_scene, (Scene(*recipe),)
+                init, args = _adopt_scene, (os.getpid(), Scene(*recipe))
             else:
-                init, args = _init_worker, recipe
+                init, args = _init_worker, (os.getpid(), *recipe)
             self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=init, initargs=args)
         else:
             self._actors = _ray_actors(recipe, self.workers)
@@ -161,13 +162,16 @@ def _run_chunk(scene: Scene, poses: np.ndarray, seeds: Sequence) -> list[GraspOu
     return out
 
 
-def _init_worker(target: SimTarget, tip: FingertipGeometry, env: Environment, config: EpisodeConfig) -> None:
+def _init_worker(parent: int, target: SimTarget, tip: FingertipGeometry, env: Environment,
+                 config: EpisodeConfig) -> None:
     global _WORKER_SCENE
+    watch_parent(parent)
     _WORKER_SCENE = Scene(target, tip, env, config)
 
 
-def _adopt_scene(scene: Scene) -> None:
+def _adopt_scene(parent: int, scene: Scene) -> None:
     global _WORKER_SCENE
+    watch_parent(parent)  # a worker exits when its parent dies: no orphans after a kill -9
     _WORKER_SCENE = scene
 
 
