@@ -2,6 +2,7 @@
 
 import h5py
 import numpy as np
+import pytest
 import trimesh
 from conftest import run_cli
 
@@ -87,3 +88,23 @@ def test_show_refuses_a_non_png_output_and_makes_its_folder(tmp_path):
     proc = run_cli("show", "t.h5", "--index", "0", "--out", "pics/s.png", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "pics" / "s.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("args", [
+    ["data", "fingertips", "--chunk-size", "0"],
+    ["evaluate", "ae1", "--checkpoint", "x", "--data", "y", "--batch-size", "0"],
+    ["bench", "train", "--steps", "0"],
+    ["train", "ae1", "--data", "y", "--latent", "-3"],
+    ["train", "ae1", "--data", "y", "--latent", "0"],
+    ["adapt", "--targets", "t.h5", "--fingertips", "f.h5", "--seeds", "0"],
+    ["data", "grasps", "--targets", "t.h5", "--fingertips", "f.h5", "--candidates", "zero"],
+])
+def test_bad_numbers_are_one_line_usage_errors_before_any_work(args, tmp_path):
+    """Issue 11.3: validated at parse time: exit 2, one line, nothing written."""
+    from conftest import run_cli
+
+    proc = run_cli(*args, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and ("positive integer" in lines[0] or "not an integer" in lines[0]), lines
+    assert list(tmp_path.iterdir()) == []

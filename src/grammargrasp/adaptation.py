@@ -33,15 +33,14 @@ def task_pools(targets: str | Path, fingertips: str | Path, training: dict | Non
     and ``test_fraction``, so ``test`` holds only parts and designs the weights never saw (when the
     datasets are the ones they were trained on). ``all`` takes every sample and design.
     """
-    import h5py
-
+    from .dataset import open_dataset
     from .train.data import split_by_group
 
     if split not in SPLITS:
         raise InputError(f"unknown split {split!r}: choose one of {', '.join(SPLITS)}")
-    with h5py.File(targets, "r") as f:
+    with open_dataset(targets, "targets", ("samples/part_index",)) as f:
         part_index = f["samples/part_index"][:].astype(np.int64)
-    with h5py.File(fingertips, "r") as f:
+    with open_dataset(fingertips, "fingertips", ("samples/design_index", "designs/voxels")) as f:
         design_index = f["samples/design_index"][:].astype(np.int64)
         n_designs = f["designs/voxels"].shape[0]
     if split == "all":

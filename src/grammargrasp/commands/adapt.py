@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from .argtypes import positive_int
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from ..adaptation import SPLITS
@@ -29,17 +31,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"comma-separated agents of {', '.join(AGENTS)} (default all)")
     p.add_argument("--split", choices=SPLITS, default="test",
                    help="task pool: the weights' held-out test split (default), val, train (seen tasks) or all")
-    p.add_argument("--pairs", type=int, default=20, help="change pairs of each kind (default 20)")
-    p.add_argument("--seeds", type=int, default=5, help="seeds per pair (default 5)")
-    p.add_argument("--budget", type=int, default=400, help="episode cap of each phase (default 400)")
-    p.add_argument("--window", type=int, default=20, help="M of eq. (28) (default 20)")
+    p.add_argument("--pairs", type=positive_int, default=20, help="change pairs of each kind (default 20)")
+    p.add_argument("--seeds", type=positive_int, default=5, help="seeds per pair (default 5)")
+    p.add_argument("--budget", type=positive_int, default=400, help="episode cap of each phase (default 400)")
+    p.add_argument("--window", type=positive_int, default=20, help="M of eq. (28) (default 20)")
     p.add_argument("--threshold", type=float, default=0.8, help="R_success of eq. (28) (default 0.8)")
     p.add_argument("--changes", default="gripper,target", help="gripper, target or both (default both)")
     p.add_argument("--explorer", choices=("power", "power_paper", "cmaes"), default="power",
                    help="explorer of every agent (default power: episodic PoWER)")
-    p.add_argument("--presearch", type=int, default=24, help="poses of the feasibility pre-search (default 24)")
+    p.add_argument("--presearch", type=positive_int, default=24,
+                   help="poses of the feasibility pre-search (default 24)")
     p.add_argument("--seed", type=int, default=0, help="seed of the pair selection (default 0)")
-    p.add_argument("--workers", type=int, default=1, help="runs in parallel (default 1)")
+    p.add_argument("--workers", type=positive_int, default=1, help="runs in parallel (default 1)")
     p.add_argument("--backend", choices=BACKENDS, default=None,
                    help="serial, process (default when --workers > 1) or ray")
     p.add_argument("--address", default=None, help="Ray cluster to join, e.g. auto (with --backend ray)")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .argtypes import positive_int
+
 
 def register_bench(bsub: argparse._SubParsersAction) -> None:
     p = bsub.add_parser("train", help="training samples/s: full loop vs bare model step (AE1, AE2)",
@@ -12,8 +14,8 @@ def register_bench(bsub: argparse._SubParsersAction) -> None:
                         "loss, optimiser) and the bare model step on one fixed batch; the ratio shows "
                         "whether the input pipeline costs anything (goal: at least 90%).")
     p.add_argument("--grid", type=int, default=16, choices=(16, 32), help="target grid (default 16)")
-    p.add_argument("--batch-size", type=int, default=256, help="batch size (default 256)")
-    p.add_argument("--steps", type=int, default=8, help="optimiser steps per timed run (default 8)")
+    p.add_argument("--batch-size", type=positive_int, default=256, help="batch size (default 256)")
+    p.add_argument("--steps", type=positive_int, default=8, help="optimiser steps per timed run (default 8)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--out", type=Path, default=Path("bench_train.json"), help="JSON output")
     p.set_defaults(func=_run)

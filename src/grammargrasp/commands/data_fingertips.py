@@ -11,6 +11,7 @@ from pathlib import Path
 from ..atomic import atomic_output
 from ..fingertips.data import FingertipDataConfig, generate_fingertips
 from ..fingertips.families import FAMILY_NAMES
+from .argtypes import positive_int
 
 
 def register_fingertips(data_subparsers: argparse._SubParsersAction) -> None:
@@ -35,7 +36,7 @@ def register_fingertips(data_subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="root seed (default %(default)s)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="worker processes (default: all cores)")
-    p.add_argument("--chunk-size", type=int, default=64, help="designs per chunk file (default %(default)s)")
+    p.add_argument("--chunk-size", type=positive_int, default=64, help="designs per chunk file (default %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
     p.set_defaults(func=_run)

@@ -8,6 +8,8 @@ import os
 import time
 from pathlib import Path
 
+from .argtypes import positive_int
+
 
 def register_grasps(dsub: argparse._SubParsersAction) -> None:
     from ..parallel import BACKENDS
@@ -23,17 +25,17 @@ def register_grasps(dsub: argparse._SubParsersAction) -> None:
         "after a kill (rerun the same command), deterministic for a seed.")
     g.add_argument("--targets", required=True, type=Path, help="target dataset (.h5)")
     g.add_argument("--fingertips", required=True, type=Path, help="fingertip dataset (.h5)")
-    g.add_argument("--pairs", type=int, default=4000, help="pairs (default 4000: about an hour on 2 cores)")
-    g.add_argument("--candidates", type=int, default=64, help="candidate poses per pair (default 64)")
+    g.add_argument("--pairs", type=positive_int, default=4000, help="pairs (default 4000: about an hour on 2 cores)")
+    g.add_argument("--candidates", type=positive_int, default=64, help="candidate poses per pair (default 64)")
     g.add_argument("--mix", default="0.5,0.3,0.2",
                    help="shares of antipodal, top-down and random candidates (default 0.5,0.3,0.2)")
     g.add_argument("--split-seed", type=int, default=0, help="the autoencoders' split seed (default 0)")
     g.add_argument("--val-fraction", type=float, default=0.1, help="the autoencoders' val share (default 0.1)")
     g.add_argument("--test-fraction", type=float, default=0.1, help="the autoencoders' test share (default 0.1)")
     g.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    g.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    g.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="processes (default: all cores)")
     g.add_argument("--backend", choices=BACKENDS, default="process", help="process (default) or ray")
-    g.add_argument("--chunk-size", type=int, default=8, help="pairs per task (default 8)")
+    g.add_argument("--chunk-size", type=positive_int, default=8, help="pairs per task (default 8)")
     g.add_argument("--out", type=Path, default=Path("grasps.h5"), help="output HDF5 (default grasps.h5)")
     g.add_argument("--overwrite", action="store_true", help="replace an existing output")
     g.add_argument("--json", type=Path, default=None, help="also write the summary (rates, coverage) as JSON")

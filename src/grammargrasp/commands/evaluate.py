@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from .argtypes import positive_int
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -17,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fingertips", help="fingertip dataset (ae3)")
     p.add_argument("--split", default="test", choices=["train", "val", "test", "all"],
                    help="which split to score (default test)")
-    p.add_argument("--batch-size", type=int, default=256, help="evaluation batch size (default 256)")
+    p.add_argument("--batch-size", type=positive_int, default=256, help="evaluation batch size (default 256)")
     p.add_argument("--json", help="write the metrics as JSON here")
     p.add_argument("--plot", help="write a PNG of inputs beside reconstructions here")
     p.set_defaults(func=run)

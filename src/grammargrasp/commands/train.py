@@ -6,6 +6,7 @@ import argparse
 import json
 
 from ..errors import InputError
+from .argtypes import positive_int
 
 _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_error_deg", "latent_accuracy",
             "target_iou", "fingertip_iou")
@@ -22,8 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--ae1", default="runs/ae1", help="AE1 checkpoint or run folder (ae3; default runs/ae1)")
     p.add_argument("--ae2", default="runs/ae2", help="AE2 checkpoint or run folder (ae3; default runs/ae2)")
     p.add_argument("--epochs", type=int, default=50, help="maximum epochs (default 50)")
-    p.add_argument("--batch-size", type=int, default=256, help="samples or pairs per step (default 256)")
-    p.add_argument("--latent", type=int, help="latent size m_T / m_G / m_C (default 32 / 48 / 32)")
+    p.add_argument("--batch-size", type=positive_int, default=256, help="samples or pairs per step (default 256)")
+    p.add_argument("--latent", type=positive_int, help="latent size m_T / m_G / m_C (default 32 / 48 / 32)")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
     p.add_argument("--seed", type=int, default=0, help="seed of init, batch order and pairing (default 0)")
     p.add_argument("--patience", type=int, default=10, help="early-stopping patience in epochs (default 10)")
