@@ -1,4 +1,4 @@
-"""grammargrasp bench data|sim|physics|train|explore: benchmarks that write JSON.
+"""grammargrasp bench data|sim|physics|train|explore|experiments|penalty: benchmarks that write JSON.
 
 Benchmarks measure; tests never time anything. Each benchmark prints a short table and writes its
 figures with flat, unit-named keys to ``--out``.
