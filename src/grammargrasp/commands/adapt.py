@@ -16,9 +16,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "adapt", help="the adaptation experiment: latent vs raw-pose agents after a gripper or target change",
-        description="Phase 1: each agent learns a (target, fingertip) task until 80%% of the last M episodes "
+        description="Phase 1: each agent learns a (target, fingertip) task until 80% of the last M episodes "
         "succeed. Phase 2: the fingertip (gripper change) or the target (target change) changes, the policy is "
-        "kept, and the episodes until 80%% again are counted; runs that reach the cap are censored. Pairs are "
+        "kept, and the episodes until 80% again are counted; runs that reach the cap are censored. Pairs are "
         "drawn from the autoencoders' held-out test split (--split) and kept only where a pre-search found a "
         "grasp for both tasks. Runs are spread over --workers processes (or a Ray cluster), one whole run per "
         "task. Writes OUT/records.jsonl (resumable: rerun the same command; the same bytes whatever the "
@@ -59,12 +59,12 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
                  json_path: Path | None = None) -> dict:
     """summary.json, km.png, curves.png and adapt.md in ``out`` from records; returns the summary and table."""
     from ..explore import plot_curves, plot_km, summarize
-    from ..report import adaptation_table, write_text
+    from ..report import adaptation_table, strict_json, write_text
 
     summary = summarize(records)
     if settings is not None:
         summary["config"] = settings
-    text = json.dumps(summary, indent=2, sort_keys=True)
+    text = strict_json(summary)
     write_text(out / "summary.json", text)
     plot_km(records, out / "km.png", threshold=threshold)
     plot_curves(records, out / "curves.png", window=window, threshold=threshold)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from pathlib import Path
@@ -45,7 +44,7 @@ def register_grasps(dsub: argparse._SubParsersAction) -> None:
 def _grasps(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..grasps import GraspDataConfig, SamplerConfig, generate_grasps, grasp_summary
-    from ..report import write_text
+    from ..report import strict_json, write_text
 
     if args.chunk_size <= 0:
         raise InputError(f"--chunk-size must be positive, got {args.chunk_size}")
@@ -71,5 +70,5 @@ def _grasps(args: argparse.Namespace) -> int:
           f"of {s['all']['pairs']}; by sampler: " + ", ".join(f"{k} {v['positive_rate']:.3f}"
                                                               for k, v in s["by_sampler"].items()))
     if args.json is not None:
-        write_text(args.json, json.dumps(s, indent=2))
+        write_text(args.json, strict_json(s))
     return 0

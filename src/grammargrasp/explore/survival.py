@@ -276,7 +276,8 @@ def plot_km(records: Sequence[AdaptRecord], path, threshold: float = 0.8):
             ax.set_ylabel(f"share of runs at {threshold:.0%} (Kaplan-Meier)")
             ax.set_ylim(-0.02, 1.02)
             ax.grid(alpha=0.3)
-            ax.legend(loc="lower right", fontsize=8)
+            if ax.get_legend_handles_labels()[0]:  # a panel with no scored runs has nothing to name
+                ax.legend(loc="lower right", fontsize=8)
     fig.suptitle("Episodes to 80 % success, censored at the cap: Kaplan-Meier with 95 % bands")
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
