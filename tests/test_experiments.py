@@ -4,12 +4,14 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from grammargrasp import checkpoint as ckpt
 from grammargrasp.errors import InputError
 from grammargrasp.experiments import Task, TaskWorld, feasible_pairs, make_agents, perturbed_poses
 from grammargrasp.explore import AdaptConfig, StopConfig, run_protocol, summarize
 from grammargrasp.fingertips.data import FingertipDataConfig, generate_fingertips
+from grammargrasp.grasps import GraspDataConfig, generate_grasps
 from grammargrasp.rotations import quat_to_matrix
 from grammargrasp.targets import TargetConfig, generate_targets
 from grammargrasp.train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
@@ -26,9 +28,12 @@ def files(tmp_path_factory):
                             seed=2, progress=False)
     r1 = train_ae1(AE1Config(data=str(t), out=str(d / "ae1"), epochs=1, latent=6, **TINY))
     r2 = train_ae2(AE2Config(data=str(f), out=str(d / "ae2"), epochs=1, latent=8, pose_latent=3, **TINY))
+    g = generate_grasps(d / "g.h5", GraspDataConfig(targets=str(t), fingertips=str(f), pairs=30, candidates=8),
+                        seed=2, progress=False)
     r3 = train_ae3(AE3Config(data=str(t), fingertips=str(f), ae1=str(r1.checkpoint), ae2=str(r2.checkpoint),
-                             out=str(d / "ae3"), epochs=1, latent=5, hidden=(12,), batch_size=8, threads=1))
-    return {"targets": t, "fingertips": f, "weights": r3.checkpoint, "dir": d}
+                             grasps=str(g), out=str(d / "ae3"), epochs=2, latent=5, hidden=(12,), batch_size=16,
+                             threads=1, pose_steps=50, bank=32, head_hidden=(8,)))
+    return {"targets": t, "fingertips": f, "weights": r3.checkpoint, "grasps": g, "dir": d}
 
 
 @pytest.fixture
@@ -67,7 +72,7 @@ def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     config = AdaptConfig(phase1_budget=30, phase2_budget=20, stop=StopConfig(window=5, threshold=0.8))
     records = run_protocol(pairs, make_agents(world), world.objective, seeds=[0], config=config,
                            log_dir=files["dir"] / "adapt", progress=False)
-    assert len(records) == 6  # latent, pose, pose-reanchored on each pair
+    assert len(records) == 8  # latent, pose, pose-reanchored, pose-learned-start on each pair
     for r in records:
         assert 1 <= r.phase1.episodes_run <= 30 and 1 <= r.phase2.episodes_run <= 20
         assert len(r.phase1.successes) == r.phase1.episodes_run
@@ -78,7 +83,7 @@ def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     first = json.loads(lines[0])
     assert "quality" in first["outcome"] and len(first["pose"]) == 7
     s = summarize(records)
-    assert set(s["agents"]) == {"latent", "pose", "pose-reanchored"}
+    assert set(s["agents"]) == {"latent", "pose", "pose-reanchored", "pose-learned-start"}
 
 
 def test_no_feasible_pair_is_a_clear_error(world):
@@ -126,11 +131,11 @@ def test_adapt_command_writes_records_summary_and_plots_resumes_and_reports(file
     args = _adapt_args(files, tmp_path / "a")
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
-    for agent in ("latent", "pose", "pose-reanchored"):
+    for agent in ("latent", "pose", "pose-reanchored", "pose-learned-start"):
         assert f"| {agent} | target |" in proc.stdout
     assert "| latent vs pose | target |" in proc.stdout and "| latent vs pose-reanchored | target |" in proc.stdout
     records = (tmp_path / "a" / "records.jsonl").read_text()
-    assert len(records.splitlines()) == 3
+    assert len(records.splitlines()) == 4
     for png in ("curves.png", "km.png"):
         assert (tmp_path / "a" / png).read_bytes()[:4] == b"\x89PNG"
     pairs = json.loads((tmp_path / "a" / "pairs.json").read_text())
@@ -316,3 +321,82 @@ def test_adapt_killed_mid_run_resumes_to_the_same_records(files, tmp_path):
     again = run_cli(*args)
     assert again.returncode == 0, again.stderr
     assert records.read_bytes() == (tmp_path / "full" / "records.jsonl").read_bytes()
+
+
+# --- grasp-aware weights: the head, the learnt start, the screen -----------------------------------
+
+
+def test_grasp_aware_weights_carry_the_head_and_its_bank(files):
+    g, side = ckpt.load_grammarizer(files["weights"])
+    assert g.grasp_aware and side["grasp_aware"] and tuple(g.head.bank.shape) == (32, 7)
+    assert 0.0 <= side["metrics"]["head_auc"] <= 1.0 and side["metrics"]["positives"] > 0
+    # AE1 and AE2 are read out of the AE3 checkpoint that holds them
+    ae1, _ = ckpt.load_component(files["weights"], "ae1", {"target": 16})
+    assert ae1.config.latent == g.ae1.config.latent
+
+
+def test_learnt_start_is_the_best_scored_bank_grasp_and_runs_no_episode(world, files):
+    task = Task(0, 0)
+    s = world.target(0)
+    pose = world.learnt_start(task)
+    poses, _, scores = world.grammarizer.start_candidates(
+        s.voxels[None].astype(np.uint8), s.physical[None], s.environment[None],
+        world.fingertip(0).voxels(16)[None].astype(np.uint8))
+    best = poses[int(np.argmax(scores))]
+    np.testing.assert_allclose(pose[:3], best[:3], atol=1e-6)
+    np.testing.assert_allclose(abs(pose[3:] @ best[3:]), 1.0, atol=1e-6)  # one rotation (q ~ -q)
+    bank = world.grammarizer.head.bank.numpy()
+    np.testing.assert_allclose(poses[:, :3] - s.physical[1:4], bank[:, :3], atol=1e-6)  # offsets from the COM
+    learned = world.learned_start_pose_space(task).to_poses(np.array([[0, 0, 0, 1.0, 0, 0, 0]])).poses[0]
+    np.testing.assert_allclose(learned, pose, atol=1e-9)  # pose-learned-start starts exactly there
+    assert not world._scenes  # no simulator was built: the start costs no episode
+
+
+def test_screened_space_keeps_the_best_scored_candidates(world):
+    task = Task(1, 1)
+    screened, plain = world.latent_space(task), world.latent_space(task, screened=False)
+    assert screened.oversample == 4 and plain.oversample == 1 and plain.screen is None
+    pool = np.random.default_rng(0).normal(0, screened.config.std, (12, screened.dim))
+    keep = screened.select(pool, 3)
+    scores = screened.screen(screened.z_c[None] + pool)
+    assert sorted(keep) == list(keep) and set(keep) == set(np.argsort(-scores, kind="stable")[:3])
+    np.testing.assert_array_equal(plain.select(pool, 3), [0, 1, 2])
+
+
+def test_learnt_start_needs_a_head(files):
+    g, _ = ckpt.load_grammarizer(files["weights"])
+    g.head = None
+    with TaskWorld(files["targets"], files["fingertips"], g) as w:
+        with pytest.raises(InputError, match="grasp-aware"):
+            w.learned_start_pose_space(Task(0, 0))
+        np.testing.assert_allclose(w.latent_start(Task(0, 0)), w.start_pose(Task(0, 0)))  # the top-down prior
+
+
+def test_grasp_aware_training_resumes_bit_identically(files, tmp_path):
+    from grammargrasp.train import AE3Config, train_ae3
+
+    kw = dict(data=str(files["targets"]), fingertips=str(files["fingertips"]), ae1=str(files["weights"]),
+              ae2=str(files["weights"]), grasps=str(files["grasps"]), latent=5, hidden=(12,), batch_size=16,
+              threads=1, pose_steps=20, bank=16, head_hidden=(8,))
+    full = train_ae3(AE3Config(out=str(tmp_path / "a"), epochs=2, **kw))
+    train_ae3(AE3Config(out=str(tmp_path / "b"), epochs=1, **kw))
+    resumed = train_ae3(AE3Config(out=str(tmp_path / "b"), epochs=2, **kw), resume=True)
+    from safetensors.torch import load_file
+
+    a, b = load_file(full.checkpoint), load_file(resumed.checkpoint)  # (header key order is not fixed)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert resumed.best_epoch == full.best_epoch
+
+
+def test_evaluate_head_reports_both_aucs(files, tmp_path):
+    from conftest import run_cli
+
+    proc = run_cli("evaluate", "head", "--checkpoint", str(files["weights"]), "--data", str(files["targets"]),
+                   "--fingertips", str(files["fingertips"]), "--grasps", str(files["grasps"]), "--split", "val",
+                   "--json", str(tmp_path / "h.json"))
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads((tmp_path / "h.json").read_text())
+    assert {"head_auc", "raw_pose_auc", "head_beats_raw_pose"} <= set(m) and m["split"] == "val"
+    assert "AUC from z_C" in proc.stdout
+    bad = run_cli("evaluate", "head", "--checkpoint", str(files["weights"]), "--data", str(files["targets"]))
+    assert bad.returncode == 2 and "--grasps" in bad.stderr

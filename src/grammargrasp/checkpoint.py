@@ -30,6 +30,8 @@ from .models import (
     FusionAE,
     FusionAEConfig,
     Grammarizer,
+    GraspHead,
+    GraspHeadConfig,
     TargetAE,
     TargetAEConfig,
 )
@@ -67,17 +69,22 @@ def build_model(kind: str, architecture: dict) -> torch.nn.Module:
     if kind == "ae2":
         return FingertipAE(cfg(FingertipAEConfig, architecture))
     if kind == "ae3":
+        head = architecture.get("head")
         return Grammarizer(
             TargetAE(cfg(TargetAEConfig, architecture["ae1"])),
             FingertipAE(cfg(FingertipAEConfig, architecture["ae2"])),
             FusionAE(cfg(FusionAEConfig, architecture["ae3"])),
+            None if head is None else GraspHead(cfg(GraspHeadConfig, head)),
         )
     raise InputError(f"unknown model kind {kind!r}; expected one of {', '.join(KINDS)}")
 
 
 def architecture_of(kind: str, model: torch.nn.Module) -> dict:
     if kind == "ae3":
-        return {k: getattr(model, k).config.to_json() for k in KINDS}
+        arch = {k: getattr(model, k).config.to_json() for k in KINDS}
+        if getattr(model, "head", None) is not None:
+            arch["head"] = model.head.config.to_json()
+        return arch
     return model.config.to_json()
 
 
@@ -163,6 +170,19 @@ def load_model(
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(f"{weights}: cannot load the checkpoint: {msg}") from None
     return model.eval(), side
+
+
+def load_component(path: str | Path, kind: str, grid: dict[str, int] | None = None) -> tuple[torch.nn.Module, dict]:
+    """AE1 or AE2 from its own checkpoint or from an AE3 checkpoint, which holds both. -> (model, sidecar);
+    from an AE3 checkpoint the sidecar is AE3's (its training split, its SHA-256)."""
+    weights, _ = model_paths(path, kind)
+    if Path(path).is_dir() and not weights.is_file():
+        weights, _ = model_paths(path, "ae3")
+    side = read_sidecar(weights)
+    if side.get("kind") != "ae3" or kind == "ae3":
+        return load_model(weights, kind, grid)
+    model, side = load_model(weights, "ae3", grid)
+    return getattr(model, kind).eval(), side
 
 
 def load_grammarizer(path: str | Path) -> tuple[Grammarizer, dict]:

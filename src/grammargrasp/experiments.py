@@ -1,11 +1,14 @@
-"""The adaptation experiment on the real simulator: tasks, feasible change pairs, the two agents.
+"""The adaptation experiment on the real simulator: tasks, feasible change pairs, the agents.
 
 A *task* is a (target sample, fingertip design) pair from the two datasets. :class:`TaskWorld`
 loads each task's true geometry once, runs its grasps in MuJoCo under the environment stored with
-the target sample, and encodes it through the Grammarizer for the latent agent. Both agents start
-from the same prior pose, a top-down grasp through the part's centre of mass (known from the
-physical vector); the latent agent explores a perturbation of ``z_C = E(target, fingertip, p0)``,
-the pose agent the raw pose ``[r, q]`` (the paper's "observable environment").
+the target sample, and encodes it through the Grammarizer for the latent agent. The pose agents
+start from a hand-coded prior pose, a top-down grasp through the part's centre of mass (known from
+the physical vector). With grasp-aware weights (a grasp-quality head) the latent agent starts from
+the *learnt start*, the best-scored of the head's bank of training grasps placed on the pair
+(:func:`learnt_start`, no episode run), explores a perturbation of ``z_C = E(target, fingertip, start)``
+and executes the head-screened candidates; ``pose-learned-start`` is the pose agent from that same
+start. Without a head every agent starts from the top-down prior.
 """
 
 from __future__ import annotations
@@ -30,7 +33,9 @@ from .explore import (
     PoseSpaceConfig,
     ReanchoredPoseSpace,
     SearchSpace,
+    finalize_poses,
     grammarizer_callables,
+    grammarizer_screen,
 )
 from .fingertips import Fingertip, load_fingertip
 from .io import TargetSample, read_target
@@ -83,7 +88,8 @@ class TaskWorld:
         self._tips: dict[int, Fingertip] = {}
         self._scenes: OrderedDict[Task, GraspEvaluator] = OrderedDict()
         self._codes: dict[Task, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._spaces: dict[Task, LatentSpace] = {}
+        self._spaces: dict[tuple[Task, bool], LatentSpace] = {}
+        self._learnt: dict[Task, tuple[np.ndarray, float]] = {}
 
     def target(self, i: int) -> TargetSample:
         if i not in self._targets:
@@ -120,20 +126,47 @@ class TaskWorld:
     def start_pose(self, task: Task) -> np.ndarray:
         return start_pose(self.target(task.target))
 
-    def encode(self, task: Task) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(z_C, z_T, z_G) of the task with the prior pose p0."""
+    def _need_weights(self) -> None:
         if self.grammarizer is None:
             raise InputError("the latent agent needs autoencoder weights: pass --weights or train them first")
+
+    def latent_start(self, task: Task) -> np.ndarray:
+        """The latent agent's start: the learnt start with grasp-aware weights, else the top-down prior."""
+        self._need_weights()
+        return self.learnt_start(task) if self.grammarizer.grasp_aware else self.start_pose(task)
+
+    def learnt_start(self, task: Task) -> np.ndarray:
+        """The learnt start pose of the task (:func:`learnt_start`), computed once."""
+        self._need_weights()
+        if not self.grammarizer.grasp_aware:
+            raise InputError("the learnt start (agent pose-learned-start) needs grasp-aware weights with a grasp "
+                             "head: train them with `grammargrasp train ae3 --grasps ...` or use the shipped ones")
+        if task not in self._learnt:
+            s = self.target(task.target)
+            self._learnt[task] = learnt_start(self.grammarizer, s, self.fingertip(task.fingertip), s.environment)
+        return self._learnt[task][0]
+
+    def encode(self, task: Task) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(z_C, z_T, z_G) of the task with the latent agent's start pose."""
+        self._need_weights()
         if task not in self._codes:
             self._codes[task] = encode_task(self.grammarizer, self.target(task.target), self.fingertip(task.fingertip),
-                                            self.target(task.target).environment, self.start_pose(task))
+                                            self.target(task.target).environment, self.latent_start(task))
         return self._codes[task]
 
-    def latent_space(self, task: Task) -> LatentSpace:
-        """The task's latent space (anchored, spread matched), built once: anchoring costs ~0.4 s a task."""
-        if task not in self._spaces:
-            self._spaces[task] = latent_space(self.grammarizer, *self.encode(task), self.start_pose(task))
-        return self._spaces[task]
+    def latent_space(self, task: Task, screened: bool = True) -> LatentSpace:
+        """The task's latent space (anchored, spread matched; head-screened when the weights have a head and
+        ``screened``), built once: anchoring costs ~0.4 s a task."""
+        key = (task, bool(screened))
+        if key not in self._spaces:
+            self._spaces[key] = latent_space(self.grammarizer, *self.encode(task), self.latent_start(task),
+                                             screened=screened)
+        return self._spaces[key]
+
+    def learned_start_pose_space(self, task: Task) -> ReanchoredPoseSpace:
+        """The pose agent re-anchored on the learnt start (``pose-learned-start``): the latent agent's start
+        with the pose agent's search."""
+        return ReanchoredPoseSpace(self.learnt_start(task), name="pose-learned-start")
 
     def pose_space(self, task: Task) -> PoseSpace:
         return PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in self.start_pose(task))))
@@ -172,12 +205,35 @@ def encode_task(grammarizer, sample: TargetSample, fingertip: Fingertip, environ
     return z_c, z_t, z_g
 
 
-def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray, p0: np.ndarray) -> LatentSpace:
-    """The latent agent's space: anchored to decode to p0, with exploration matched to the pose agent's."""
+SCREEN_OVERSAMPLE = 4
+"""Candidates the screened latent agent draws per executed episode (the head keeps the best quarter)."""
+
+
+def learnt_start(grammarizer, sample: TargetSample, fingertip: Fingertip,
+                 environment: np.ndarray) -> tuple[np.ndarray, float]:
+    """(pose (7,), score): the best-scored of the grasp head's bank of training grasps placed on this pair
+    (offsets from their part's centre of mass, added to this part's). Learnt, and no episode is run."""
+    n_t, n_g = grammarizer.ae1.config.grid_n, grammarizer.ae2.config.grid_n
+    if sample.voxels.shape[0] != n_t:
+        raise InputError(f"the weights are for a {n_t}^3 target grid, the part is voxelized at "
+                         f"{sample.voxels.shape[0]}^3: import it with --grid {n_t}")
+    poses, _, scores = grammarizer.start_candidates(
+        sample.voxels[None].astype(np.uint8), sample.physical[None], np.asarray(environment)[None],
+        fingertip.voxels(n_g)[None].astype(np.uint8))
+    i = int(np.argmax(scores))  # the first of the best
+    pose = finalize_poses(np.asarray(poses[i], dtype=np.float64)[None], PoseSpaceConfig().workspace)[0]
+    return pose, float(scores[i])
+
+
+def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray, p0: np.ndarray,
+                 screened: bool = True) -> LatentSpace:
+    """The latent agent's space: anchored to decode to p0, with exploration matched to the pose agent's,
+    and head-screened (:data:`SCREEN_OVERSAMPLE`) when the weights have a grasp head and ``screened``."""
     z_c = pose_anchor(grammarizer, z_c, p0)
     decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
+    screen = grammarizer_screen(grammarizer, z_t, z_g) if screened and grammarizer.grasp_aware else None
     return LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched_latent_std(
-        decode, z_c)))
+        decode, z_c)), screen=screen, oversample=SCREEN_OVERSAMPLE if screen is not None else 1)
 
 
 def pose_anchor(grammarizer, z_c: np.ndarray, p0: np.ndarray, steps: int = 300, lr: float = 0.05) -> np.ndarray:
@@ -284,19 +340,27 @@ def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Gener
 
 AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent": lambda world: world.latent_space,
+    "latent-no-screen": lambda world: lambda task: world.latent_space(task, screened=False),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
+    "pose-learned-start": lambda world: world.learned_start_pose_space,
 }
 """Agents by name: ``AGENTS[name](world)`` is the agent's task -> search space. One entry adds an agent.
 
-- ``latent``: PoWER over a perturbation of AE3's z_C, re-encoded (re-anchored) at a change;
-- ``pose``: the paper's baseline, the raw pose, which keeps its absolute pose at a change;
-- ``pose-reanchored``: the raw pose relative to the task's prior pose; at a change its mean moves to
-  the new prior pose plus the learned offset (the relative transfer the latent agent gets).
+- ``latent``: PoWER over a perturbation of AE3's z_C, re-encoded (re-anchored) at a change; with
+  grasp-aware weights from the learnt start, executing the head-screened candidates;
+- ``latent-no-screen``: the same from the learnt start, without the screen (the head used for the start
+  only);
+- ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
+  change;
+- ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
+  the new prior pose plus the learned offset (the relative transfer the latent agent gets);
+- ``pose-learned-start``: the raw pose relative to the learnt start (needs grasp-aware weights): a better
+  start without a better search space.
 
 Every agent gets the same budget, window, success rule, simulator and initial spread in pose space.
 """
-DEFAULT_AGENTS = ("latent", "pose", "pose-reanchored")
+DEFAULT_AGENTS = ("latent", "pose", "pose-reanchored", "pose-learned-start")
 
 
 def make_agents(world: TaskWorld, names: tuple[str, ...] | list[str] = DEFAULT_AGENTS,
@@ -372,6 +436,8 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
     if space == "latent":
         if grammarizer is None:
             raise InputError("the latent space needs autoencoder weights (--weights)")
+        if grammarizer.grasp_aware:  # the learnt start and the head's screen (module docstring)
+            p0 = learnt_start(grammarizer, sample, fingertip, env.vector)[0]
         search = latent_space(grammarizer, *encode_task(grammarizer, sample, fingertip, env.vector, p0), p0)
     elif space == "pose":
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))

@@ -235,13 +235,13 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
                         batch_size: int = 256) -> dict:
     """Metrics of a saved model on a split of its dataset(s), re-made from the training config in the
     sidecar (same split seed and fractions), optionally with a PNG of inputs beside reconstructions."""
-    from .checkpoint import load_model, read_sidecar
+    from .checkpoint import load_component, read_sidecar
     from .errors import InputError
     from .train.data import fixed_pairs, load_fingertips, load_targets, paired, split_by_group
 
     if split not in ("train", "val", "test", "all"):
         raise InputError(f"split must be train, val, test or all, got {split!r}")
-    t = read_sidecar(checkpoint, kind).get("training", {})
+    t = read_sidecar(checkpoint).get("training", {})
 
     def rows(groups: np.ndarray, what: str) -> torch.Tensor:
         if split == "all":
@@ -261,7 +261,7 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
     if kind in ("ae1", "ae3"):
         tg = load_targets(data)
     if kind == "ae1":
-        model, _ = load_model(checkpoint, kind, {"target": tg.grid_n})
+        model, _ = load_component(checkpoint, kind, {"target": tg.grid_n})
         r = rows(tg.part_index, "parts")
         out = evaluate_ae1(model, tg.voxels[r], tg.physical[r], tg.environment[r], batch_size)
         if plot:
@@ -274,7 +274,7 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
                 pics.append((f"sample {int(k[i])}", x, p, cap))
     elif kind == "ae2":
         ft = load_fingertips(data)
-        model, _ = load_model(checkpoint, kind, {"fingertip": ft.grid_n})
+        model, _ = load_component(checkpoint, kind, {"fingertip": ft.grid_n})
         r = rows(ft.design_index, "designs")
         out = evaluate_ae2(model, ft.voxels(r), ft.pose[r], batch_size)
         if plot:
@@ -288,7 +288,7 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
         if fingertips is None:
             raise InputError("evaluate ae3 needs --fingertips (the fingertip dataset)")
         ft = load_fingertips(fingertips)
-        model, _ = load_model(checkpoint, kind, {"target": tg.grid_n, "fingertip": ft.grid_n})
+        model, _ = load_component(checkpoint, kind, {"target": tg.grid_n, "fingertip": ft.grid_n})
         pairs = fixed_pairs(rows(tg.part_index, "parts"), rows(ft.design_index, "designs"), t.get("seed", 0))
         out = evaluate_ae3(model, *paired(tg, ft, pairs), batch_size=batch_size)
         if plot:

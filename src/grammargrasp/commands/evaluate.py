@@ -13,10 +13,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "evaluate", help="reconstruction metrics of a trained AE1, AE2 or AE3",
         description="Accuracy (paper definition), IoU, physical-vector and pose errors on a split of the "
                     "dataset, re-made from the checkpoint's training config. See docs/autoencoders.md.")
-    p.add_argument("model", choices=["ae1", "ae2", "ae3"])
+    p.add_argument("model", choices=["ae1", "ae2", "ae3", "head"],
+                   help="ae1|ae2|ae3: reconstruction (ae1 and ae2 also from an AE3 checkpoint, which holds "
+                   "them); head: the grasp head's AUC beside a same-size raw-pose classifier (needs --grasps)")
     p.add_argument("--checkpoint", required=True, help="weights file (MODEL.safetensors) or run folder")
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2)")
-    p.add_argument("--fingertips", help="fingertip dataset (ae3)")
+    p.add_argument("--fingertips", help="fingertip dataset (ae3, head)")
+    p.add_argument("--grasps", help="grasp dataset (head)")
     p.add_argument("--split", default="test", choices=["train", "val", "test", "all"],
                    help="which split to score (default test)")
     p.add_argument("--batch-size", type=positive_int, default=256, help="evaluation batch size (default 256)")
@@ -25,8 +28,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _head(args: argparse.Namespace) -> int:
+    from ..errors import InputError
+    from ..report import strict_json, write_text
+    from ..train.grasp import head_report
+
+    if not (args.grasps and args.fingertips):
+        raise InputError("evaluate head needs --grasps (the grasp dataset) and --fingertips")
+    if args.split == "all":
+        raise InputError("evaluate head scores one held-out split: use --split test or val")
+    m = head_report(args.checkpoint, args.grasps, args.data, args.fingertips, split=args.split)
+    print(f"grasp head on the {args.split} split ({m['candidates']} candidates of {m['pairs']} pairs, "
+          f"positive rate {m['positive_rate']:.3f}):")
+    print(f"  AUC from z_C (the head)         {m['head_auc']:.4f}")
+    print(f"  AUC from the raw pose + [z_T, F_G] {m['raw_pose_auc']:.4f} (same-size MLP "
+          f"{m['raw_pose_hidden']}, {m['raw_pose_epochs']} epochs)")
+    print("  the head " + ("beats" if m["head_beats_raw_pose"] else "does NOT beat") + " the raw-pose classifier")
+    if args.json:
+        write_text(args.json, strict_json(m))
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from ..metrics import evaluate_checkpoint
+
+    if args.model == "head":
+        return _head(args)
 
     m = evaluate_checkpoint(args.model, args.checkpoint, args.data, args.fingertips, split=args.split,
                             plot=args.plot, batch_size=args.batch_size)

@@ -9,6 +9,7 @@ from ..errors import InputError
 from .argtypes import positive_int
 
 _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_error_deg", "latent_accuracy",
+            "head_auc",
             "target_iou", "fingertip_iou")
 
 
@@ -20,8 +21,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("model", choices=["ae1", "ae2", "ae3"])
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2), HDF5")
     p.add_argument("--fingertips", help="fingertip dataset (ae3)")
-    p.add_argument("--ae1", default="runs/ae1", help="AE1 checkpoint or run folder (ae3; default runs/ae1)")
-    p.add_argument("--ae2", default="runs/ae2", help="AE2 checkpoint or run folder (ae3; default runs/ae2)")
+    p.add_argument("--ae1", default="runs/ae1",
+                   help="AE1 checkpoint or run folder, or an AE3 checkpoint that holds it (ae3; default runs/ae1)")
+    p.add_argument("--ae2", default="runs/ae2",
+                   help="AE2 checkpoint or run folder, or an AE3 checkpoint that holds it (ae3; default runs/ae2)")
+    p.add_argument("--grasps", help="grasp dataset (ae3): grasp-aware training with the grasp-quality head; "
+                   "without it AE3 is trained on random pairs, the paper's pairing (docs/grasps.md)")
     p.add_argument("--epochs", type=int, default=50, help="maximum epochs (default 50)")
     p.add_argument("--batch-size", type=positive_int, default=256, help="samples or pairs per step (default 256)")
     p.add_argument("--latent", type=positive_int, help="latent size m_T / m_G / m_C (default 32 / 48 / 32)")
@@ -51,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
             if not args.fingertips:
                 raise InputError("train ae3 needs --fingertips (the fingertip dataset)")
             cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=args.ae1, ae2=args.ae2,
-                                **common), train_ae3
+                                grasps=args.grasps or "", **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
     res = fn(cfg, resume=args.resume)

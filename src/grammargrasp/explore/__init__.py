@@ -21,6 +21,7 @@ from .spaces import (
     ReanchoredPoseSpace,
     finalize_poses,
     grammarizer_callables,
+    grammarizer_screen,
 )
 from .stats import plot_curves, rolling_success
 from .survival import Interval, cluster_bootstrap_improvement, plot_km, rmst, summarize
@@ -30,7 +31,7 @@ __all__ = [
     "Interval", "LatentPenalty", "LatentSpace", "LatentSpaceConfig", "Objective", "Outcome", "PhaseRecord",
     "PoWER", "PoWERConfig", "PoseDecoder", "PoseSpace", "PoseSpaceConfig", "QUALITY_FNS", "ReanchoredPoseSpace",
     "RewardConfig", "Rewards", "RunResult", "SPACES", "SearchSpace", "SpaceSample", "StopConfig", "StopRule",
-    "cluster_bootstrap_improvement", "compute_rewards", "finalize_poses", "grammarizer_callables",
+    "cluster_bootstrap_improvement", "compute_rewards", "finalize_poses", "grammarizer_callables", "grammarizer_screen",
     "make_explorer", "meta_path", "plot_curves", "plot_km", "pose_seed", "rmst", "rolling_success", "run",
     "run_adaptation", "run_protocol", "state_path", "summarize",
 ]

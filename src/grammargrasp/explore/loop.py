@@ -211,6 +211,10 @@ def run(objective: Objective, space: SearchSpace, explorer: Explorer, budget: in
         n = min(explorer.batch_size, budget - result.episodes)
         mean, std = as_float_list(explorer.mean), as_float_list(explorer.std)
         params = explorer.ask(rng)  # (N, dim)
+        k = getattr(space, "oversample", 1)
+        if k > 1:  # a screened space: draw k batches, execute the best-scored (costs no episode)
+            pool = np.vstack([params, *(explorer.ask(rng) for _ in range(k - 1))])
+            params = pool[space.select(pool, len(params))]
         sample = space.to_poses(params[:n])
         outcomes = list(objective(sample.poses))
         rw = compute_rewards(outcomes, sample, reward)

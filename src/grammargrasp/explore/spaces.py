@@ -187,8 +187,14 @@ class LatentSpace:
     """The space's settings."""
     name: str = "latent"
     """Registry name."""
+    screen: Callable[[np.ndarray], np.ndarray] | None = None
+    """z_C' (B, k) -> (B,) predicted grasp score (the grasp head); None = no screening."""
+    oversample: int = 1
+    """With a screen: candidates drawn per executed one; the explorer's loop keeps the best-scored."""
 
     def __post_init__(self) -> None:
+        if self.oversample < 1 or (self.oversample > 1 and self.screen is None):
+            raise InputError("LatentSpace.oversample must be >= 1, and above 1 only with a screen")
         z = np.array(self.z_c, dtype=np.float64).reshape(-1)
         if z.size == 0 or not np.isfinite(z).all():
             raise InputError("LatentSpace.z_c must be a non-empty finite vector")
@@ -204,6 +210,15 @@ class LatentSpace:
 
     def initial_std(self) -> np.ndarray:
         return np.full(self.dim, self.config.std)
+
+    def select(self, params: np.ndarray, n: int) -> np.ndarray:
+        """Indices (ascending) of the ``n`` rows of ``params`` (B, k) whose z_C + delta the screen scores
+        highest (ties to the earlier row); all rows, in order, without a screen. No episode is run."""
+        delta = _as_batch(params, self.dim)
+        if self.screen is None or n >= len(delta):
+            return np.arange(min(n, len(delta)))
+        scores = np.asarray(self.screen(self.z_c[None, :] + delta), dtype=np.float64).reshape(len(delta))
+        return np.sort(np.argsort(-scores, kind="stable")[:n])
 
     def reanchored(self, z_c: np.ndarray, penalty: LatentPenalty | None = None) -> LatentSpace:
         """The same space around a new pair's z_C (and its penalty); the policy over delta carries over."""
@@ -260,9 +275,19 @@ class _GrammarizerDecoding:
     def pose(self, z_c: np.ndarray) -> np.ndarray:
         return self._decoded(z_c)[0]
 
+    def screen(self, z_c: np.ndarray) -> np.ndarray:
+        """(B,) the grasp head's score of the pose each z_C decodes to, re-encoded with the anchored pair's
+        true z_T and F_G: the head judges the grasp that would be executed, on this pair."""
+        return self.g.pose_scores(self.z_t, self.z_g, self.pose(z_c))
+
     def penalties(self, z_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         _, pt, pg = self._decoded(z_c)
         return pt, pg
+
+
+def grammarizer_screen(grammarizer: Any, z_t: np.ndarray, z_g: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """The LatentSpace screen of a grasp-aware Grammarizer for the pair encoded as (z_t, z_g)."""
+    return _GrammarizerDecoding(grammarizer, z_t, z_g).screen
 
 
 def grammarizer_callables(grammarizer: Any, z_t: np.ndarray, z_g: np.ndarray) -> tuple[PoseDecoder, LatentPenalty]:

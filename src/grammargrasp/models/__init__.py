@@ -12,6 +12,7 @@ from .autoencoders import (
     TargetAEConfig,
 )
 from .grammarizer import Decoded, Grammarizer
+from .head import GraspHead, GraspHeadConfig
 from .layers import init_parameters, quat_canonical, standardiser
 from .losses import ae1_loss, ae2_loss, ae3_loss, pose_loss, voxel_loss
 
@@ -25,6 +26,8 @@ __all__ = [
     "FusionAE",
     "FusionAEConfig",
     "Grammarizer",
+    "GraspHead",
+    "GraspHeadConfig",
     "TargetAE",
     "TargetAEConfig",
     "ae1_loss",

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from .autoencoders import FingertipAE, FusionAE, TargetAE
+from .head import GraspHead
 
 Array = np.ndarray | torch.Tensor
 
@@ -37,14 +38,26 @@ class Decoded:
 
 
 class Grammarizer(torch.nn.Module):
-    """Encode a (target, fingertip, pose) triple to z_C and decode z_C back to all of them."""
+    """Encode a (target, fingertip, pose) triple to z_C and decode z_C back to all of them.
 
-    def __init__(self, ae1: TargetAE, ae2: FingertipAE, ae3: FusionAE) -> None:
+    A grasp-aware Grammarizer also has a ``head`` (:class:`GraspHead`): the grasp quality of a z_C and
+    the bank of training grasps the learnt start is chosen from.
+    """
+
+    def __init__(self, ae1: TargetAE, ae2: FingertipAE, ae3: FusionAE, head: GraspHead | None = None) -> None:
         super().__init__()
         if ae3.config.target_latent != ae1.config.latent or ae3.config.fingertip_latent != ae2.config.latent:
             raise ValueError("AE3's m_T / m_G do not match AE1's / AE2's latent sizes")
+        if head is not None and head.config.latent != ae3.config.latent:
+            raise ValueError("the grasp head's input size does not match AE3's m_C")
         self.ae1, self.ae2, self.ae3 = ae1, ae2, ae3
+        self.head = head
         self.eval()
+
+    @property
+    def grasp_aware(self) -> bool:
+        """True when the model has a grasp-quality head (trained on the grasp dataset)."""
+        return self.head is not None
 
     @property
     def latent(self) -> int:
@@ -103,6 +116,51 @@ class Grammarizer(torch.nn.Module):
             pose = self.ae2.decode_pose(z_g)
         parts = (t_vox, phys, env, g_vox, pose, z_t, z_g)
         return Decoded(*(None if p is None else self._out(p, numpy) for p in parts))
+
+    def _need_head(self) -> GraspHead:
+        if self.head is None:
+            from ..errors import InputError
+
+            raise InputError("these weights have no grasp-quality head: train them with "
+                             "`grammargrasp train ae3 --grasps GRASPS.h5` or use the shipped weights")
+        return self.head
+
+    @torch.no_grad()
+    def grasp_score(self, z_c: Array) -> Array:
+        """z_C (B, m_C) -> (B,) expected grasp quality, P(success) x quality, from the head."""
+        return self._out(self._need_head().score(self._t(z_c)), isinstance(z_c, np.ndarray))
+
+    @torch.no_grad()
+    def pose_scores(self, z_t: Array, z_g: Array, poses: Array) -> Array:
+        """The head's score of each pose (B, 7) on one pair, given as its true z_T (1, m_T) and z_G (1, m_G)
+        (only z_G's F_G slots are used): z_C = E([z_T, F_G, f_FC(pose)]), then the head. -> (B,)"""
+        head = self._need_head()
+        numpy = isinstance(poses, np.ndarray)
+        p = self._t(poses).to(torch.float32)
+        k = self.ae2.config.shape_latent
+        zt, zg = self._t(z_t).to(torch.float32).reshape(1, -1), self._t(z_g).to(torch.float32).reshape(1, -1)
+        f_p = self.ae2.pose_encoder(self.ae2.pose_features(p))
+        z_gt = torch.cat([zt.expand(len(p), -1), zg[:, :k].expand(len(p), -1), f_p], dim=1)
+        return self._out(head.score(self.ae3.encode(z_gt)), numpy)
+
+    @torch.no_grad()
+    def start_candidates(self, target_voxels: Array, physical: Array, environment: Array,
+                         fingertip_voxels: Array) -> tuple[Array, Array, Array]:
+        """One pair (each input with a batch of 1) -> the head's bank placed on it: poses (K, 7) (bank
+        offsets + the part's centre of mass), their z_C (K, m_C) and scores (K,). No episode is run."""
+        head = self._need_head()
+        numpy = isinstance(physical, np.ndarray)
+        phys = self._t(physical).to(torch.float32)
+        bank = head.bank.clone()
+        bank[:, :3] = bank[:, :3] + phys[:, 1:4]  # (K, 7) in the target frame
+        k = len(bank)
+        z_t = self.ae1.encode(self._t(target_voxels), phys, self._t(environment))  # (1, m_T)
+        f_g = self.ae2.encode(self._t(fingertip_voxels), bank[:1])[:, : self.ae2.config.shape_latent]
+        f_p = self.ae2.pose_encoder(self.ae2.pose_features(bank))  # (K, m_p)
+        z_gt = torch.cat([z_t.expand(k, -1), f_g.expand(k, -1), f_p], dim=1)
+        z_c = self.ae3.encode(z_gt)  # (K, m_C)
+        scores = head.score(z_c)
+        return self._out(bank, numpy), self._out(z_c, numpy), self._out(scores, numpy)
 
     @torch.no_grad()
     def decode_pose(self, z_c: Array) -> Array:

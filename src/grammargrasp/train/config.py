@@ -101,7 +101,29 @@ class AE3Config(TrainConfig):
     hidden: tuple[int, ...] = (128, 128)
     """Encoder MLP widths (mirrored by the decoder)."""
     pairs_per_epoch: int | None = None
-    """Pairs drawn per epoch; None = the larger of the two training splits."""
+    """Pairs drawn per epoch; None = the larger of the two training splits (random pairing only)."""
+    grasps: str = ""
+    """Grasp dataset (``data grasps``). Set: grasp-aware training (AE2's pose path on grasp poses, AE3 on
+    (target, fingertip, successful grasp) triples, the grasp-quality head on every candidate). Empty:
+    the random pairing of the paper (the ablation)."""
+    head_weight: float = 1.0
+    """Weight of the head's success cross-entropy (grasp-aware)."""
+    quality_weight: float = 1.0
+    """Weight of the head's quality regression, mean squared error in [0, 1] units (grasp-aware)."""
+    head_hidden: tuple[int, ...] = (128, 64)
+    """Hidden widths of the grasp-quality head (grasp-aware)."""
+    latent_noise: float = 0.1
+    """Std of the noise added to z_C before decoding the positives (grasp-aware): nearby z_C decode to
+    nearby grasps, which is what the latent agent's perturbations rely on."""
+    pose_steps: int = 3000
+    """Adam steps of the AE2 pose-path fit on grasp poses, before AE3 (grasp-aware; deterministic)."""
+    bank: int = 2048
+    """Successful training grasps kept in the head as start candidates (grasp-aware)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.grasps and (self.pose_steps < 0 or self.bank < 1 or self.latent_noise < 0):
+            raise ValueError("pose_steps must be >= 0, bank >= 1 and latent_noise >= 0")
 
 
 @dataclass(frozen=True)

@@ -99,8 +99,8 @@ def _encode_all(fn: Callable[[torch.Tensor], torch.Tensor], n: int, dev: torch.d
 
 def _ae3_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: torch.device,
              g_init: torch.Generator) -> Job:
-    ae1, side1 = ckpt.load_model(cfg.ae1, "ae1", {"target": targets.grid_n})
-    ae2, side2 = ckpt.load_model(cfg.ae2, "ae2", {"fingertip": tips.grid_n})
+    ae1, side1 = ckpt.load_component(cfg.ae1, "ae1", {"target": targets.grid_n})
+    ae2, side2 = ckpt.load_component(cfg.ae2, "ae2", {"fingertip": tips.grid_n})
     for side in (side1, side2):
         t = side.get("training", {})
         if (t.get("split_seed"), t.get("val_fraction"), t.get("test_fraction")) != (
@@ -161,8 +161,13 @@ def train_ae2(config: AE2Config, resume: bool = False) -> TrainResult:
 
 
 def train_ae3(config: AE3Config, resume: bool = False) -> TrainResult:
-    """Train AE3 on seeded (target, fingertip) pairs with frozen AE1 / AE2; see AE3Config."""
+    """Train AE3 with frozen AE1 / AE2; see AE3Config. With ``config.grasps``, grasp-aware
+    (:mod:`.grasp`: AE2's pose path refitted, AE3 on successful grasps, the grasp-quality head);
+    without, on seeded random (target, fingertip) pairs, the paper's pairing (the ablation)."""
+    from .grasp import grasp_job
+
     dev = setup(config)
     g_init, g_order, rng = seeds(config.seed)
-    job = _ae3_job(config, load_targets(config.data), load_fingertips(config.fingertips), dev, g_init)
+    make = grasp_job if config.grasps else _ae3_job
+    job = make(config, load_targets(config.data), load_fingertips(config.fingertips), dev, g_init)
     return fit(job, config, g_order, rng, resume)

@@ -181,7 +181,7 @@ def fit(job: Job, cfg: TrainConfig, g_order: torch.Generator, rng: np.random.Gen
         tb.close()
     best_model, side = ckpt.load_model(weights, job.kind)
     metrics = job.metrics(best_model.to(next(job.trainable.parameters()).device))
-    ckpt.save_model(weights, job.kind, best_model, {**{k: v for k, v in side.items() if k in (
-        "training", "normalisation", "pos_weight", "split_sizes", "ae1_sha256", "ae2_sha256", "epoch",
-        "val_loss")}, "metrics": metrics})
+    keep = ("training", *job.info, "epoch", "val_loss")  # what the run wrote, plus the final metrics
+    ckpt.save_model(weights, job.kind, best_model, {**{k: v for k, v in side.items() if k in keep},
+                                                    "metrics": metrics})
     return TrainResult(job.kind, weights, log_path, epoch, best_epoch, best, bad >= cfg.patience, metrics)

@@ -1,0 +1,338 @@
+"""Grasp-aware training (``train ae3 --grasps``): AE2's pose path and AE3 on simulated grasps, plus the head.
+
+Three steps, all on the training split of the grasp dataset (its pairs keep the autoencoders' split):
+
+1. **AE2's pose path** (f_FC and the pose decoder) is refitted to the candidate poses of the grasp
+   dataset, which is where the explorer searches; AE2's shape path and AE1 stay frozen. A fixed number of
+   full-batch-order Adam steps from a seeded generator: it reruns identically on a resume.
+2. **AE3** is trained on triples (z_T of the target, F_G of the design, F_p of a *successful* grasp of that
+   pair), so decoding a z_C lands near a grasp that held on the encoded pair. Noise of ``latent_noise``
+   is added to z_C before decoding the positives: nearby z_C decode to nearby grasps.
+3. **The grasp-quality head** on z_C is trained jointly on every candidate, positives and negatives:
+   cross-entropy on success and squared error on quality; its gradient reaches AE3's encoder, so z_C
+   must carry what decides a grasp.
+
+The head also stores a bank of successful training grasps, relative to their part's centre of mass,
+from which :meth:`Grammarizer.start_candidates` picks the learnt start of a new pair.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .. import checkpoint as ckpt
+from ..errors import InputError
+from ..models import (
+    FusionAE,
+    FusionAEConfig,
+    Grammarizer,
+    GraspHead,
+    GraspHeadConfig,
+    init_parameters,
+    pose_loss,
+    standardiser,
+)
+from .config import AE3Config
+from .data import FingertipArrays, TargetArrays
+from .loop import Job
+
+log = logging.getLogger(__name__)
+SPLITS = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class GraspArrays:
+    """The candidates of a grasp dataset (docs/grasps.md), one row each, with their pair's draws."""
+
+    path: str
+    """Where it was read from."""
+    config: dict
+    """The dataset's GraspDataConfig as JSON."""
+    split: np.ndarray
+    """(C,) int8 split code of the candidate's pair (0 train, 1 val, 2 test)."""
+    target: np.ndarray
+    """(C,) int64 target sample index."""
+    design: np.ndarray
+    """(C,) int64 fingertip design index."""
+    pair: np.ndarray
+    """(C,) int64 pair index."""
+    pose: torch.Tensor
+    """(C, 7) float64 candidate TCP pose."""
+    success: torch.Tensor
+    """(C,) float32 1 = held."""
+    quality: torch.Tensor
+    """(C,) float32 grasp quality in [0, 1] (0 where the episode gave none)."""
+
+    def rows(self, split: str) -> np.ndarray:
+        return np.flatnonzero(self.split == SPLITS.index(split))
+
+
+def load_grasps(path: str | Path) -> GraspArrays:
+    """Read a grasp dataset's candidates into memory, with their pair's split, target and design."""
+    from ..dataset import open_dataset
+
+    fields = ("pairs/split", "pairs/target", "pairs/fingertip", "candidates/pair", "candidates/pose",
+              "candidates/success", "candidates/quality")
+    with open_dataset(path, "grasps", fields) as f:
+        cfg = json.loads(f.attrs["config"])
+        a = {k: f[k][:] for k in fields}
+    pair = a["candidates/pair"].astype(np.int64)
+    if len(pair) == 0:
+        raise InputError(f"{path}: the grasp dataset holds no candidates")
+    q = np.nan_to_num(a["candidates/quality"].astype(np.float32), nan=0.0)
+    return GraspArrays(str(path), cfg, a["pairs/split"][pair].astype(np.int8), a["pairs/target"][pair].astype(np.int64),
+                       a["pairs/fingertip"][pair].astype(np.int64), pair, torch.from_numpy(a["candidates/pose"]),
+                       torch.from_numpy(a["candidates/success"].astype(np.float32)), torch.from_numpy(q))
+
+
+def check_grasps(g: GraspArrays, cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays) -> None:
+    """The grasp dataset must be of these datasets and split like the autoencoders, or test parts leak."""
+    c = g.config
+    if (c["split_seed"], c["val_fraction"], c["test_fraction"]) != (cfg.split_seed, cfg.val_fraction,
+                                                                    cfg.test_fraction):
+        raise InputError(f"{g.path} was split with seed {c['split_seed']} and fractions {c['val_fraction']}/"
+                         f"{c['test_fraction']}, the training with {cfg.split_seed} and {cfg.val_fraction}/"
+                         f"{cfg.test_fraction}: rebuild it with `data grasps --split-seed ...` or match them")
+    if g.target.max() >= len(targets) or g.design.max() >= len(tips.design_voxels):
+        raise InputError(f"{g.path} indexes targets or designs beyond {targets.path} / {tips.path}: it was made "
+                         "from other datasets")
+    for split in ("train", "val"):
+        if not g.success[g.rows(split)].bool().any():
+            raise InputError(f"{g.path}: no successful grasp in the {split} split: make more pairs")
+
+
+def _fit_pose_path(ae2, poses: torch.Tensor, steps: int, batch: int, generator: torch.Generator) -> dict:
+    """Refit AE2's pose encoder and decoder to ``poses`` (N, 7) in place; -> the final mean pose loss."""
+    mean, std = standardiser(poses[:, :3])
+    ae2.set_normalisation(mean, std)
+    params = [*ae2.pose_encoder.parameters(), *ae2.pose_decoder.parameters()]
+    for p in params:
+        p.requires_grad_(True)
+    opt = torch.optim.Adam(params, lr=1e-3)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1))
+    ae2.train()
+    last = float("nan")
+    for _ in range(steps):
+        rows = torch.randint(0, len(poses), (batch,), generator=generator)
+        p = poses[rows]
+        raw = ae2.pose_decoder(ae2.pose_encoder(ae2.pose_features(p)))
+        loss = pose_loss(raw, ae2.normalise_pose(p))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        last = float(loss.detach())
+    ae2.eval().requires_grad_(False)
+    return {"pose_path_steps": steps, "pose_path_final_loss": last}
+
+
+@torch.no_grad()
+def _encode_rows(fn, n: int, bs: int = 1024) -> torch.Tensor:
+    return torch.cat([fn(torch.arange(i, min(i + bs, n))) for i in range(0, n, bs)])
+
+
+def auc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """Area under the ROC curve (Mann-Whitney, ties counted half); NaN when one class is missing."""
+    s, y = np.asarray(scores, dtype=np.float64), np.asarray(labels).astype(bool)
+    n_pos, n_neg = int(y.sum()), int((~y).sum())
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    order = np.argsort(s, kind="mergesort")
+    ranks = np.empty(len(s))
+    sorted_s = s[order]
+    _, first, counts = np.unique(sorted_s, return_index=True, return_counts=True)
+    avg = first + (counts + 1) / 2.0  # average 1-based rank of each tie group
+    ranks[order] = np.repeat(avg, counts)
+    return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
+
+
+@torch.no_grad()
+def frozen_encodings(ae1, ae2, g: GraspArrays, targets: TargetArrays, tips: FingertipArrays):
+    """rows (B,) of ``g`` -> z_GT (B, m_T + m_G) = [z_T, F_G, F_p(pose)], from encodings made once: z_T per
+    target sample, F_G per design, F_p per candidate (AE1 and AE2 frozen)."""
+    t_ids, t_row = np.unique(g.target, return_inverse=True)
+    d_ids, d_row = np.unique(g.design, return_inverse=True)
+    tt, dd = torch.from_numpy(t_ids), torch.from_numpy(d_ids)
+    z_t = _encode_rows(lambda r: ae1.encode(targets.voxels[tt[r]], targets.physical[tt[r]],
+                                            targets.environment[tt[r]]), len(t_ids))
+    f_g = _encode_rows(lambda r: ae2.enc_fc(ae2.encoder(tips.design_voxels[dd[r]].to(torch.float32))), len(d_ids))
+    f_p = _encode_rows(lambda r: ae2.pose_encoder(ae2.pose_features(g.pose[r])), len(g.pose))
+    t_row, d_row = torch.from_numpy(t_row), torch.from_numpy(d_row)
+
+    def z_gt(rows: torch.Tensor) -> torch.Tensor:
+        return torch.cat([z_t[t_row[rows]], f_g[d_row[rows]], f_p[rows]], dim=1)
+
+    return z_gt
+
+
+def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: torch.device,
+              g_init: torch.Generator) -> Job:
+    """The grasp-aware AE3 job for :func:`..train.loop.fit` (module docstring)."""
+    ae1, side1 = ckpt.load_component(cfg.ae1, "ae1", {"target": targets.grid_n})
+    ae2, side2 = ckpt.load_component(cfg.ae2, "ae2", {"fingertip": tips.grid_n})
+    ae1.requires_grad_(False)
+    ae2.requires_grad_(False)
+    g = load_grasps(cfg.grasps)
+    check_grasps(g, cfg, targets, tips)
+    tr, va = torch.from_numpy(g.rows("train")), torch.from_numpy(g.rows("val"))
+    pose_info = _fit_pose_path(ae2, g.pose[tr], cfg.pose_steps, 1024, g_init)
+    log.info("AE2 pose path refitted on %d training grasp poses (loss %.5f)", len(tr),
+             pose_info["pose_path_final_loss"])
+
+    z_gt = frozen_encodings(ae1, ae2, g, targets, tips)
+    k_g = ae2.config.shape_latent
+    pos_tr = tr[g.success[tr].bool()]
+    arch = FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
+                          latent=cfg.latent or 32, hidden=cfg.hidden)
+    ae3 = FusionAE(arch)
+    head = GraspHead(GraspHeadConfig(latent=arch.latent, hidden=cfg.head_hidden, bank=cfg.bank))
+    init_parameters(ae3, g_init)
+    init_parameters(head, g_init)
+    mean, std = standardiser(z_gt(pos_tr))
+    ae3.set_normalisation(mean, std)
+    pick = pos_tr[torch.randperm(len(pos_tr), generator=g_init)[: cfg.bank]]
+    bank = g.pose[pick].to(torch.float32).clone()
+    bank[:, :3] -= targets.physical[torch.from_numpy(g.target[pick.numpy()]), 1:4].to(torch.float32)
+    if len(bank) < cfg.bank:  # fewer positives than slots: repeat them (the start takes the best anyway)
+        bank = bank[torch.arange(cfg.bank) % len(bank)]
+    head.bank.copy_(bank)
+    trainable = torch.nn.ModuleDict({"ae3": ae3, "head": head}).to(dev)
+    model = Grammarizer(ae1, ae2, ae3, head)
+
+    def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        zgt = z_gt(rows).to(dev)
+        succ, qual = g.success[rows].to(dev), g.quality[rows].to(dev)
+        z_c = ae3.encode(zgt)  # (B, m_C)
+        logit, q_hat = head(z_c)
+        l_head = F.binary_cross_entropy_with_logits(logit, succ)
+        l_qual = (q_hat - qual).square().mean()
+        pos = succ > 0.5
+        if pos.any():
+            zc_p = z_c[pos]
+            if cfg.latent_noise > 0:  # noise drawn from the batch's rows: a resume sees the same noise
+                gen = torch.Generator().manual_seed(int(rows.sum()) * 1_000_003 + len(rows))
+                zc_p = zc_p + cfg.latent_noise * torch.randn(zc_p.shape, generator=gen).to(dev)
+            zn_hat = ae3.decode_normalised(zc_p)
+            err = (ae3.normalise(zgt[pos]) - zn_hat).square()
+            l_recon = err.mean()
+            m_t = arch.target_latent
+            l_t, l_g = err[:, :m_t].mean(), err[:, m_t:].mean()
+            zg_hat = (zn_hat * ae3.z_std + ae3.z_mean)[:, m_t:]
+            l_pose = pose_loss(ae2.pose_decoder(zg_hat[:, k_g:]), ae2.normalise_pose(g.pose[rows][pos.cpu()].to(dev)))
+        else:
+            l_recon = l_t = l_g = l_pose = z_c.sum() * 0.0
+        total = (l_recon + cfg.alpha * (l_t + l_g) + cfg.beta * l_pose + cfg.head_weight * l_head
+                 + cfg.quality_weight * l_qual)
+        return total, {"recon": l_recon, "latent_t": l_t, "latent_g": l_g, "pose": l_pose, "head": l_head,
+                       "quality": l_qual}
+
+    @torch.no_grad()
+    def metrics(m: Grammarizer) -> dict:
+        return grasp_metrics(m, z_gt, g, va)
+
+    info = {"normalisation": {"z_mean": mean.tolist(), "z_std": std.tolist()},
+            "ae1_sha256": side1["weights_sha256"], "ae2_sha256": side2["weights_sha256"],
+            "grasp_aware": True, "grasps": str(Path(cfg.grasps).name), **pose_info,
+            "split_sizes": {f"candidates_{s}": int(len(g.rows(s))) for s in SPLITS}
+            | {"positives_train": int(len(pos_tr))}}
+    return Job("ae3", model, trainable, lambda gen, _: tr[torch.randperm(len(tr), generator=gen)], loss, va, info,
+               metrics)
+
+
+@torch.no_grad()
+def grasp_metrics(m: Grammarizer, z_gt, g: GraspArrays, rows: torch.Tensor) -> dict:
+    """Head AUC and quality error on ``rows``; pose and latent reconstruction on their positives."""
+    from ..metrics import pose_errors
+
+    assert m.head is not None
+    zgt = z_gt(rows)
+    z_c = m.ae3.encode(zgt)
+    logit, q_hat = m.head(z_c)
+    succ = g.success[rows].numpy()
+    pos = torch.from_numpy(succ > 0.5)
+    z_hat = m.ae3.decode(z_c[pos])
+    _, zg_hat = m.ae3.split(z_hat)
+    pose_hat = m.ae2.decode_pose(zg_hat)
+    mm, deg = pose_errors(pose_hat.double(), g.pose[rows][pos])
+    zn_err = (m.ae3.normalise(zgt[pos]) - m.ae3.normalise(z_hat)).square().mean()
+    return {"head_auc": auc(logit.numpy(), succ), "head_score_auc": auc(m.head.score(z_c).numpy(), succ),
+            "quality_mae": float((q_hat - g.quality[rows]).abs().mean()),
+            "pose_error_mm": float(mm.median()), "pose_error_deg": float(deg.median()),
+            "latent_mse": float(zn_err), "candidates": int(len(rows)), "positives": int(pos.sum())}
+
+
+def head_report(checkpoint: str | Path, grasps: str | Path, targets: str | Path, fingertips: str | Path,
+                split: str = "test", epochs: int = 20, seed: int = 0, progress: bool = True) -> dict:
+    """Held-out AUC of the grasp head on z_C beside a same-size classifier on the raw pose.
+
+    The baseline sees [z_T, F_G] (the same target and fingertip features, from the same frozen AE1 and AE2)
+    and the pose as AE2's pose encoder sees it (position and rotation matrix, 12 numbers), standardised; its
+    MLP has AE3's encoder widths followed by the head's, so it is as large as the path from z_GT through
+    z_C to the head's score. It is trained on the training split's candidates (Adam, ``epochs``, the epoch
+    of best validation loss kept) and scored on ``split``, like the head.
+    """
+    from tqdm import tqdm
+
+    from ..models.layers import mlp
+    from .data import load_fingertips, load_targets
+
+    if split not in SPLITS:
+        raise InputError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+    gz, side = ckpt.load_grammarizer(checkpoint)
+    if not gz.grasp_aware:
+        raise InputError(f"{checkpoint}: no grasp head in these weights (trained without --grasps)")
+    tg, ft = load_targets(targets), load_fingertips(fingertips)
+    g = load_grasps(grasps)
+    t = side.get("training", {})
+    check_grasps(g, AE3Config(split_seed=t.get("split_seed", 0), val_fraction=t.get("val_fraction", 0.1),
+                              test_fraction=t.get("test_fraction", 0.1)), tg, ft)
+    z_gt = frozen_encodings(gz.ae1, gz.ae2, g, tg, ft)
+    rows = {s: torch.from_numpy(g.rows(s)) for s in SPLITS}
+    with torch.no_grad():
+        head_scores = {s: gz.head(gz.ae3.encode(z_gt(r)))[0].numpy() for s, r in rows.items()}
+    m_t, k_g = gz.ae1.config.latent, gz.ae2.config.shape_latent
+
+    def raw(r: torch.Tensor) -> torch.Tensor:  # [z_T, F_G, position + rotation matrix]
+        return torch.cat([z_gt(r)[:, : m_t + k_g], gz.ae2.pose_features(g.pose[r])], dim=1)
+
+    with torch.no_grad():
+        x = {s: raw(r) for s, r in rows.items()}
+    mean, std = standardiser(x["train"])
+    x = {s: (v - mean) / std for s, v in x.items()}
+    y = {s: g.success[r] for s, r in rows.items()}
+    gen = torch.Generator().manual_seed(seed)
+    net = mlp([x["train"].shape[1], *gz.ae3.config.hidden, *gz.head.config.hidden, 1])
+    init_parameters(net, gen)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    best, best_state = float("inf"), None
+    for _ in tqdm(range(epochs), desc="raw-pose classifier", unit="epoch", disable=not progress, leave=False):
+        order = torch.randperm(len(x["train"]), generator=gen)
+        net.train()
+        for i in range(0, len(order), 256):
+            b = order[i : i + 256]
+            loss = F.binary_cross_entropy_with_logits(net(x["train"][b])[:, 0], y["train"][b])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        net.eval()
+        with torch.no_grad():
+            v = float(F.binary_cross_entropy_with_logits(net(x["val"])[:, 0], y["val"]))
+        if v < best:
+            best, best_state = v, {k: t.clone() for k, t in net.state_dict().items()}
+    assert best_state is not None
+    net.load_state_dict(best_state)
+    with torch.no_grad():
+        base = net(x[split])[:, 0].numpy()
+    labels = y[split].numpy()
+    head_auc, base_auc = auc(head_scores[split], labels), auc(base, labels)
+    return {"split": split, "candidates": int(len(labels)), "positive_rate": float(labels.mean()),
+            "head_auc": head_auc, "raw_pose_auc": base_auc, "head_beats_raw_pose": bool(head_auc > base_auc),
+            "raw_pose_hidden": [*gz.ae3.config.hidden, *gz.head.config.hidden], "raw_pose_epochs": epochs,
+            "pairs": int(len(np.unique(g.pair[rows[split].numpy()])))}
