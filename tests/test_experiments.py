@@ -400,3 +400,25 @@ def test_evaluate_head_reports_both_aucs(files, tmp_path):
     assert "AUC from z_C" in proc.stdout
     bad = run_cli("evaluate", "head", "--checkpoint", str(files["weights"]), "--data", str(files["targets"]))
     assert bad.returncode == 2 and "--grasps" in bad.stderr
+
+
+def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_path):
+    from conftest import run_cli
+
+    args = ["sweep", "--targets", str(files["targets"]), "--weights", str(files["weights"]), "--families", "flat",
+            "--budget", "10"]
+    one = run_cli(*args, "--workers", "1", "--out", str(tmp_path / "a"))
+    assert one.returncode == 0, one.stderr
+    two = run_cli(*args, "--workers", "2", "--out", str(tmp_path / "b"))
+    assert two.returncode == 0, two.stderr
+    recs = (tmp_path / "a" / "records.jsonl").read_text()
+    assert recs == (tmp_path / "b" / "records.jsonl").read_text()
+    rows = [json.loads(line) for line in recs.splitlines()]
+    assert rows and {r["space"] for r in rows} == {"latent", "pose"} and not (tmp_path / "a" / "partial.jsonl").exists()
+    assert "| latent |" in one.stdout and "| pose |" in one.stdout
+    again = run_cli(*args, "--workers", "1", "--out", str(tmp_path / "a"))  # all done: the same file back
+    assert again.returncode == 0 and (tmp_path / "a" / "records.jsonl").read_text() == recs
+    other = run_cli(*args[:-1], "11", "--out", str(tmp_path / "a"))
+    assert other.returncode == 2 and "other settings (budget)" in other.stderr
+    bad = run_cli(*args[:-4], "--families", "spoon", "--out", str(tmp_path / "c"))
+    assert bad.returncode == 2 and "unknown fingertip family spoon" in bad.stderr

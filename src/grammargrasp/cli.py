@@ -13,6 +13,7 @@ import logging
 import re
 import sys
 
+from .commands.outputs import check_outputs
 from .errors import InputError
 from .parallel import RunsFailed
 
@@ -26,6 +27,7 @@ COMMAND_MODULES = [
     "explore",
     "adapt",
     "reproduce",
+    "sweep",
     "bench",
     "demo",
 ]
@@ -78,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        check_outputs(args)
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"grammargrasp {args.command}: error: {exc}", file=sys.stderr)

@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--report RECORDS rebuilds those from committed records without simulating.")
     p.add_argument("--targets", type=Path, help="target dataset (.h5)")
     p.add_argument("--fingertips", type=Path, help="fingertip dataset (.h5)")
-    p.add_argument("--weights", default=None, help="AE3 checkpoint or run folder (default: the shipped weights)")
+    p.add_argument("--weights", default=None,
+                   help="AE3 checkpoint or run folder, or a shipped name: grasp-aware (the default) or "
+                   "random-pairing (the paper's pairing, for the ablation)")
     p.add_argument("--agents", default=",".join(DEFAULT_AGENTS),
                    help=f"comma-separated agents of {', '.join(AGENTS)} (default all)")
     p.add_argument("--split", choices=SPLITS, default="test",
@@ -83,21 +85,6 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
     return {"summary": summary, "table": table}
 
 
-def _check_outputs(*paths: Path | None) -> None:
-    from ..errors import InputError
-
-    for p in paths:
-        if p is None:
-            continue
-        for parent in [p.parent, *p.parent.parents]:
-            if parent.exists():
-                if not parent.is_dir():
-                    raise InputError(f"cannot write {p}: {parent} is a file, not a folder")
-                break
-        if p.exists() and p.is_dir() and p.suffix:
-            raise InputError(f"cannot write {p}: it is a folder")
-
-
 def report_command(args: argparse.Namespace) -> dict:
     from ..explore.adapt import read_records
 
@@ -120,8 +107,9 @@ def adapt_command(args: argparse.Namespace) -> dict:
     from ..dataset import open_dataset
     from ..errors import InputError
     from ..parallel import check_backend
+    from .outputs import check_output
 
-    _check_outputs(args.out / "records.jsonl", args.json)
+    check_output(args.out / "records.jsonl", "out")  # --out is a folder here
     if args.report is not None:
         return report_command(args)
     if args.targets is None or args.fingertips is None:
@@ -149,7 +137,7 @@ def adapt_command(args: argparse.Namespace) -> dict:
                              threshold=args.threshold, presearch=args.presearch, explorer=args.explorer,
                              kinds=kinds, agents=agents, split=args.split, seed=args.seed)
     spec = WorldSpec(str(args.targets.resolve()), str(args.fingertips.resolve()),
-                     None if args.weights is None else str(Path(args.weights).resolve()))
+                     None if args.weights is None else str(weights.resolve(args.weights).resolve()))
     records = run_experiment(spec, config, args.out, side.get("training"), side.get("weights_sha256", ""),
                              backend=backend, workers=args.workers, address=args.address,
                              episode_logs=not args.no_episode_logs)

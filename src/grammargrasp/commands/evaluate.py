@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from .argtypes import positive_int
 
@@ -66,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"picture: {args.plot}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(m, f, indent=2)
+        from ..report import strict_json, write_text
+
+        write_text(args.json, strict_json(m))
     return 0

@@ -22,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", required=True, help=HELP_TARGET)
     p.add_argument("--units", choices=("m", "cm", "mm"), default=None, help="units of a mesh file target")
     p.add_argument("--fingertip", default="flat", help=HELP_TIP + " (default flat)")
-    p.add_argument("--weights", default=None, help="AE3 checkpoint or run folder (default: the shipped weights)")
+    p.add_argument("--weights", default=None,
+                   help="AE3 checkpoint or run folder, or a shipped name (grasp-aware, the default; random-pairing)")
     p.add_argument("--space", choices=("latent", "pose"), default="latent",
                    help="search AE3's latent space (default) or the raw pose (the paper's baseline)")
     p.add_argument("--explorer", choices=("power", "power_paper", "cmaes"), default="power",

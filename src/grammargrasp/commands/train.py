@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from ..errors import InputError
 from .argtypes import positive_int
@@ -22,9 +21,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2), HDF5")
     p.add_argument("--fingertips", help="fingertip dataset (ae3)")
     p.add_argument("--ae1", default="runs/ae1",
-                   help="AE1 checkpoint or run folder, or an AE3 checkpoint that holds it (ae3; default runs/ae1)")
+                   help="AE1 checkpoint or run folder, an AE3 checkpoint that holds it, or a shipped name "
+                   "(random-pairing, grasp-aware) (ae3; default runs/ae1)")
     p.add_argument("--ae2", default="runs/ae2",
-                   help="AE2 checkpoint or run folder, or an AE3 checkpoint that holds it (ae3; default runs/ae2)")
+                   help="AE2 checkpoint or run folder, an AE3 checkpoint that holds it, or a shipped name "
+                   "(ae3; default runs/ae2)")
     p.add_argument("--grasps", help="grasp dataset (ae3): grasp-aware training with the grasp-quality head; "
                    "without it AE3 is trained on random pairs, the paper's pairing (docs/grasps.md)")
     p.add_argument("--epochs", type=int, default=50, help="maximum epochs (default 50)")
@@ -55,7 +56,10 @@ def run(args: argparse.Namespace) -> int:
         else:
             if not args.fingertips:
                 raise InputError("train ae3 needs --fingertips (the fingertip dataset)")
-            cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=args.ae1, ae2=args.ae2,
+            from ..weights import NAMED, resolve
+
+            ae1, ae2 = (str(resolve(a)) if a in NAMED else a for a in (args.ae1, args.ae2))
+            cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=ae1, ae2=ae2,
                                 grasps=args.grasps or "", **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
@@ -67,8 +71,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"validation: {shown}")
     print(f"weights: {res.checkpoint} (sidecar {res.checkpoint.with_suffix('.json').name}), log: {res.log}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"kind": res.kind, "checkpoint": str(res.checkpoint), "epochs_run": res.epochs_run,
-                       "best_epoch": res.best_epoch, "best_val_loss": res.best_val_loss,
-                       "stopped_early": res.stopped_early, **res.metrics}, f, indent=2)
+        from ..report import strict_json, write_text
+
+        write_text(args.json, strict_json({"kind": res.kind, "checkpoint": str(res.checkpoint),
+                                           "epochs_run": res.epochs_run, "best_epoch": res.best_epoch,
+                                           "best_val_loss": res.best_val_loss, "stopped_early": res.stopped_early,
+                                           **res.metrics}))
     return 0

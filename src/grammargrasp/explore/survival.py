@@ -32,8 +32,8 @@ import numpy as np
 from ..errors import InputError
 from .adapt import AdaptRecord, PhaseRecord
 
-BASELINES = ("pose", "pose-reanchored")
-"""Agents that the others are compared against, in this order."""
+BASELINES = ("pose", "pose-reanchored", "pose-learned-start", "latent-no-screen")
+"""Agents that the others are compared against, in this order (each against those after it, too)."""
 
 
 def _km(times: Sequence[float], events: Sequence[bool], weights: Sequence[float] | None = None):

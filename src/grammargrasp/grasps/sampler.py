@@ -88,7 +88,8 @@ def antipodal_poses(mesh: Mesh, n: int, rng: np.random.Generator, config: Sample
     points, faces = trimesh.sample.sample_surface(tm, k, seed=rng)
     normals = tm.face_normals[faces]
     origins = points - normals * 1e-5
-    hits, ray_idx, tri = tm.ray.intersects_location(origins, -normals, multiple_hits=False)
+    with np.errstate(divide="ignore", invalid="ignore"):  # trimesh's barycentrics on degenerate sliver faces
+        hits, ray_idx, tri = tm.ray.intersects_location(origins, -normals, multiple_hits=False)
     if len(hits) == 0:
         return np.zeros((0, variants, 7))
     order = np.argsort(ray_idx, kind="stable")  # intersectors return hits in their own order

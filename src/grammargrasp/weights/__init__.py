@@ -1,4 +1,12 @@
-"""The shipped autoencoder weights: one AE3 checkpoint that holds AE1, AE2 and AE3 (docs/autoencoders.md)."""
+"""The shipped autoencoder weights: AE3 checkpoints that hold AE1, AE2 and AE3 (docs/autoencoders.md).
+
+- ``ae3.safetensors``, the default: grasp-aware (AE2's pose path and AE3 trained on the grasp dataset,
+  with the grasp-quality head; ``grammargrasp train ae3 --grasps``, docs/grasps.md);
+- ``ae3-random.safetensors``, name ``random-pairing``: AE3 on random (target, fingertip, random pose)
+  pairs, the paper's pairing, kept for the ablation.
+
+Commands take ``--weights NAME`` for either, or a path to any AE3 checkpoint.
+"""
 
 from __future__ import annotations
 
@@ -8,18 +16,30 @@ from ..errors import InputError
 
 WEIGHTS_DIR = Path(__file__).resolve().parent
 SHIPPED = WEIGHTS_DIR / "ae3.safetensors"
+NAMED = {"grasp-aware": SHIPPED, "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors"}
+"""Shipped checkpoints by name (``--weights NAME``)."""
 
 
-def shipped_weights() -> Path:
-    """Path of the shipped Grammarizer checkpoint; a clear error if this install has none."""
-    if not SHIPPED.is_file() or not SHIPPED.with_suffix(".json").is_file():
-        raise InputError(f"no shipped weights in {WEIGHTS_DIR}: train them (`grammargrasp train ae1|ae2|ae3`) and "
-                         "pass --weights runs/ae3")
-    return SHIPPED
+def shipped_weights(name: str = "grasp-aware") -> Path:
+    """Path of a shipped Grammarizer checkpoint; a clear error if this install has none."""
+    path = NAMED[name]
+    if not path.is_file() or not path.with_suffix(".json").is_file():
+        raise InputError(f"no shipped weights {path.name} in {WEIGHTS_DIR}: train them (`grammargrasp train "
+                         "ae1|ae2|ae3`) and pass --weights runs/ae3")
+    return path
+
+
+def resolve(path: str | Path | None) -> Path:
+    """A --weights value: None (the default shipped weights), a shipped name, or a checkpoint path."""
+    if path is None:
+        return shipped_weights()
+    if str(path) in NAMED:
+        return shipped_weights(str(path))
+    return Path(path)
 
 
 def load(path: str | Path | None = None):
-    """The Grammarizer from ``path`` (an AE3 checkpoint or run folder), or the shipped one."""
+    """The Grammarizer from ``path`` (an AE3 checkpoint, run folder or shipped name), or the shipped one."""
     from ..checkpoint import load_grammarizer
 
-    return load_grammarizer(path if path is not None else shipped_weights())
+    return load_grammarizer(resolve(path))

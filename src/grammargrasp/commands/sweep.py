@@ -1,0 +1,77 @@
+"""``grammargrasp sweep``: explore (latent and pose) over the held-out parts of every class, by fingertip family."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from .argtypes import positive_int
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from ..parallel import BACKENDS
+
+    p = subparsers.add_parser(
+        "sweep", help="explore latent and pose over held-out parts of every class, with several fingertips",
+        description="For each machining-feature class, the first --per-class samples of the weights' held-out "
+        "split are searched with each fingertip family's default design, once per space (latent, pose) and "
+        "seed, by `explore`'s PoWER up to eq. (28) (80 % of the last 20) or --budget. Writes OUT/records.jsonl "
+        "(sorted: the same bytes for any backend), OUT/summary.json and OUT/sweep.md (reach-80 % rates and "
+        "median episodes, overall and by class). A rerun resumes; parts the hand cannot open around are "
+        "recorded and left out of the rates. See docs/exploration.md.")
+    p.add_argument("--targets", required=True, type=Path, help="target dataset (.h5), the weights' own")
+    p.add_argument("--weights", default=None,
+                   help="AE3 checkpoint or run folder, or a shipped name (grasp-aware, the default; random-pairing)")
+    p.add_argument("--per-class", type=positive_int, default=1, help="held-out samples per class (default 1)")
+    p.add_argument("--families", default="flat,v_groove,concave_cylinder",
+                   help="fingertip families, comma-separated (default flat,v_groove,concave_cylinder)")
+    p.add_argument("--seeds", type=positive_int, default=1, help="explorer seeds per part (default 1)")
+    p.add_argument("--budget", type=positive_int, default=200, help="episode cap of each run (default 200)")
+    p.add_argument("--split", choices=("test", "val", "train", "all"), default="test",
+                   help="which split's parts (default test: parts the weights never saw)")
+    p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    p.add_argument("--backend", choices=BACKENDS, default="process", help="process (default) or ray")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray), e.g. auto")
+    p.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder (default runs/sweep)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import weights as shipped
+    from ..checkpoint import read_sidecar
+    from ..errors import InputError
+    from ..report import strict_json, write_text
+    from ..sweep import SweepWorld, plan, run_sweep, summarize_sweep, sweep_markdown
+
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(f"--out {args.out} is a file: give a folder")
+    weights = str(shipped.resolve(args.weights))
+    training = read_sidecar(weights).get("training", {})
+    families = tuple(f for f in args.families.split(",") if f)
+    runs = plan(str(args.targets), training, args.per_class, families, args.seeds, args.split)
+    settings = {"targets": str(args.targets.resolve()), "weights": str(Path(weights).resolve()),
+                "per_class": args.per_class, "families": list(families), "seeds": args.seeds,
+                "budget": args.budget, "split": args.split}
+    sfile = args.out / "settings.json"
+    if sfile.exists():
+        old = json.loads(sfile.read_text())
+        diff = sorted(k for k in settings if old.get(k) != settings[k])
+        if diff:
+            raise InputError(f"{args.out} holds a sweep with other settings ({', '.join(diff)}): choose another "
+                             "--out or delete it")
+    else:
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_text(sfile, json.dumps(settings, indent=2) + "\n")
+    world = SweepWorld(str(args.targets.resolve()), args.weights, args.budget)
+    backend = "serial" if args.workers == 1 and args.backend == "process" else args.backend
+    records = run_sweep(world, runs, args.out, backend, args.workers, args.address)
+    summary = summarize_sweep(records)
+    write_text(args.out / "summary.json", strict_json({"settings": settings, **summary}))
+    md = sweep_markdown(summary)
+    write_text(args.out / "sweep.md", md)
+    print(md, end="")
+    print(f"{len(records)} runs ({summary['ungraspable_runs']} on parts the hand cannot take); "
+          f"records {args.out / 'records.jsonl'}, summary {args.out / 'summary.json'}")
+    return 0
