@@ -240,7 +240,11 @@ def load_training_state(
                          "delete it to start over") from None
     if state.get("format_version") != FORMAT_VERSION:
         raise InputError(f"{path}: training-state format_version {state.get('format_version')!r}")
-    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")}, strict=True)
+    try:
+        model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")}, strict=True)
+    except RuntimeError:
+        raise InputError(f"{path}: saved for a model of another shape (another grid, latent size or "
+                         "architecture): choose another --out, or delete it to start over") from None
     opt_state: dict[int, dict[str, torch.Tensor]] = {}
     for k, v in tensors.items():
         if k.startswith("optim."):

@@ -137,12 +137,18 @@ class Environment:
         """From ``rh=50,t=20,irr=0,g=9.81`` (any subset; missing keys keep their defaults)."""
         keys = {"rh": "relative_humidity", "t": "temperature", "irr": "irradiance", "g": "gravity"}
         kwargs: dict[str, float] = {}
-        for item in filter(None, (s.strip() for s in text.split(","))):
+        items = [s.strip() for s in text.split(",") if s.strip()]
+        if not items:
+            raise InputError("empty environment: give e.g. rh=50,t=20,irr=0,g=9.81, or leave the option out")
+        for item in items:
             key, sep, value = item.partition("=")
             if not sep or key.strip().lower() not in keys:
                 raise InputError(f"bad environment item {item!r}: use rh=50,t=20,irr=0,g=9.81")
+            name = keys[key.strip().lower()]
+            if name in kwargs:
+                raise InputError(f"environment key {key.strip()!r} is given twice in {text!r}: give each once")
             try:
-                kwargs[keys[key.strip().lower()]] = float(value)
+                kwargs[name] = float(value)
             except ValueError:
                 raise InputError(f"environment value {value!r} for {key} is not a number") from None
         return cls(**kwargs)

@@ -48,6 +48,8 @@ def bench_explore(budget: int = 200, weights: str | None = None) -> dict:
     try:
         grammarizer, _ = shipped.load(weights)
     except InputError:
+        if weights is not None:  # weights the user named must load: never skip their runs silently
+            raise
         grammarizer = None
     result: dict = {"budget": budget, "target": "blind_hole (seed 0)", "fingertip": "flat"}
     runs = [(s, e) for s in ("pose", "latent") for e in ("power", "cmaes") if s == "pose" or grammarizer]

@@ -52,6 +52,8 @@ def seeds(seed: int) -> tuple[torch.Generator, torch.Generator, np.random.Genera
 def setup(cfg: TrainConfig) -> torch.device:
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
+    if str(cfg.device).startswith("cuda") and not torch.cuda.is_available():
+        raise InputError(f"--device {cfg.device}: no CUDA GPU is visible to torch here; use --device cpu")
     os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
     torch.use_deterministic_algorithms(True, warn_only=True)
     torch.backends.cudnn.benchmark = False
