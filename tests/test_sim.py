@@ -117,7 +117,8 @@ def test_least_holding_force_agrees_with_coulomb(mu):
 
 
 def test_featurenet_part_of_many_boxes_holds_like_coulomb():
-    targets = pytest.importorskip("grammargrasp.targets")
+    from grammargrasp import targets
+
     spec = targets.sample_part(np.random.default_rng(1), targets.class_id("o_ring"),
                                targets.TargetConfig(parts=1, samples=1))
     scene = Scene(SimTarget(spec.mesh(), friction=0.4), "flat")

@@ -283,8 +283,9 @@ def test_train_cli_smoke(data: dict[str, Path], tmp_path: Path, capsys: pytest.C
 
 def test_trains_on_tiny_real_datasets(tmp_path: Path) -> None:
     """The lead's target generator and the fingertip generator feed all three trainings."""
-    targets = pytest.importorskip("grammargrasp.targets")
-    tips = pytest.importorskip("grammargrasp.fingertips.data")
+    from grammargrasp import targets
+    from grammargrasp.fingertips import data as tips
+
     t = targets.generate_targets(tmp_path / "t.h5", targets.TargetConfig(parts=10, samples=20), seed=1,
                                  progress=False)
     f = tips.generate_fingertips(tmp_path / "f.h5", tips.FingertipDataConfig(count=10, poses_per_design=2),

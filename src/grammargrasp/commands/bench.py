@@ -16,6 +16,9 @@ from pathlib import Path
 
 from ..atomic import atomic_output
 
+BENCHES = ("sim", "train", "explore", "physics", "penalty", "experiments")
+"""The benchmarks besides ``data``, each ``commands/bench_NAME.py`` with ``register_bench``."""
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="speed benchmarks (JSON)", description=__doc__,
@@ -27,12 +30,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--count", type=int, default=4800, help="samples per 16^3 run (default 4800; 32^3 uses half)")
     d.add_argument("--out", type=Path, default=Path("bench_data.json"), help="JSON output")
     d.set_defaults(func=_bench_data)
-    for name in ("bench_sim", "bench_train", "bench_explore", "bench_physics", "bench_penalty", "bench_experiments"):
-        try:
-            module = __import__(f"grammargrasp.commands.{name}", fromlist=["register_bench"])
-        except ImportError:
-            continue
-        module.register_bench(bsub)
+    import importlib
+
+    for name in BENCHES:
+        importlib.import_module(f"grammargrasp.commands.bench_{name}").register_bench(bsub)
 
 
 def machine() -> dict:

@@ -1,7 +1,8 @@
 """``grammargrasp reproduce --scale quick|full``: the whole pipeline into one run folder, with report.md.
 
-Stages: the target and fingertip datasets, AE1, AE2 and AE3 (trained, then evaluated on held-out
-parts), and the adaptation experiment; then ``report.md`` puts the paper's Table I beside the measured
+Stages: the target and fingertip datasets, AE1 and AE2, the simulated grasp dataset, the grasp-aware
+AE3 (AE2's pose path, AE3 and the grasp head on the grasps; docs/grasp-aware.md), the evaluation on
+held-out parts, and the adaptation experiment; then ``report.md`` puts the paper's Table I beside the measured
 figures, with the time each stage took. Every stage resumes: rerun the same command after a kill.
 """
 
@@ -30,11 +31,17 @@ class Scale:
     """Seeds per pair."""
     budget: int
     """Episode cap of each adaptation phase."""
+    grasp_pairs: int
+    """(target, fingertip) pairs of the grasp dataset."""
+    grasp_candidates: int
+    """Candidate poses per pair."""
 
 
 SCALES = {
-    "quick": Scale(samples=2_800, designs=600, epochs=(6, 8, 20), pairs=3, seeds=2, budget=150),
-    "full": Scale(samples=140_000, designs=14_000, epochs=(50, 50, 100), pairs=20, seeds=5, budget=400),
+    "quick": Scale(samples=2_800, designs=600, epochs=(6, 8, 20), pairs=3, seeds=2, budget=150, grasp_pairs=96,
+                   grasp_candidates=24),
+    "full": Scale(samples=140_000, designs=14_000, epochs=(50, 50, 100), pairs=20, seeds=5, budget=400,
+                  grasp_pairs=4_000, grasp_candidates=64),
 }
 
 
@@ -59,6 +66,7 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
     from ..commands.adapt import adapt_command
     from ..experiments import DEFAULT_AGENTS
     from ..fingertips.data import FingertipDataConfig, generate_fingertips
+    from ..grasps import GraspDataConfig, generate_grasps
     from ..metrics import evaluate_checkpoint
     from ..report import table_one, write_text
     from ..targets import TargetConfig, generate_targets
@@ -95,9 +103,14 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
                                                            epochs=s.epochs[0], seed=seed)))
     stage("ae2", lambda: train("ae2", train_ae2, AE2Config(data=str(tips), out=str(runs["ae2"]),
                                                            epochs=s.epochs[1], seed=seed)))
+    grasps = out / "grasps.h5"
+    stage("grasps", lambda: generate_grasps(grasps, GraspDataConfig(
+        targets=str(targets.resolve()), fingertips=str(tips.resolve()), pairs=s.grasp_pairs,
+        candidates=s.grasp_candidates), seed, workers=workers))
     stage("ae3", lambda: train("ae3", train_ae3, AE3Config(data=str(targets), fingertips=str(tips),
                                                            ae1=str(runs["ae1"]), ae2=str(runs["ae2"]),
-                                                           out=str(runs["ae3"]), epochs=s.epochs[2], seed=seed)))
+                                                           grasps=str(grasps), out=str(runs["ae3"]),
+                                                           epochs=s.epochs[2], seed=seed)))
     metrics_file = out / "ae_metrics.json"
 
     def evaluate() -> None:
@@ -127,7 +140,8 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
     total = sum(times.values())
     lines = [f"# grammargrasp reproduction ({scale_name})", "",
              f"Command: `grammargrasp reproduce --scale {scale_name} --seed {seed}`; sizes: {s.samples:,} target "
-             f"samples of {parts:,} parts, {s.designs:,} fingertip designs x 5 poses, epochs {s.epochs}, "
+             f"samples of {parts:,} parts, {s.designs:,} fingertip designs x 5 poses, {s.grasp_pairs:,} grasp "
+             f"pairs x {s.grasp_candidates} candidates, epochs {s.epochs}, "
              f"{s.pairs} change pairs of each kind x {s.seeds} seeds, {s.budget} episodes per phase.", "",
              "## Table I: the paper's figures beside ours", "", table_one(ae, summary), "",
              "Accuracy is the paper's measure (share of elements within tolerance: voxels at 0.5, continuous "
