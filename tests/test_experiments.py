@@ -422,3 +422,25 @@ def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_
     assert other.returncode == 2 and "other settings (budget)" in other.stderr
     bad = run_cli(*args[:-4], "--families", "spoon", "--out", str(tmp_path / "c"))
     assert bad.returncode == 2 and "unknown fingertip family spoon" in bad.stderr
+
+
+def test_adapt_report_merges_runs_of_other_agents_on_the_same_pairs(files, tmp_path):
+    from conftest import run_cli
+
+    for name, agents in (("p", "pose"), ("l", "latent,pose-learned-start")):
+        proc = run_cli(*_adapt_args(files, tmp_path / name, "--agents", agents))
+        assert proc.returncode == 0, proc.stderr
+    both = run_cli("adapt", "--report", str(tmp_path / "p" / "records.jsonl"), str(tmp_path / "l" / "records.jsonl"),
+                   "--out", str(tmp_path / "m"))
+    assert both.returncode == 0, both.stderr
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert set(s["agents"]) == {"pose", "latent", "pose-learned-start"} and "latent_vs_pose" in s["improvement"]
+    assert s["config"]["agents"] == ["pose", "latent", "pose-learned-start"]
+    twice = run_cli("adapt", "--report", str(tmp_path / "p" / "records.jsonl"), str(tmp_path / "p" / "records.jsonl"),
+                    "--out", str(tmp_path / "t"))
+    assert twice.returncode == 2 and "in two of the files" in twice.stderr
+    proc = run_cli(*_adapt_args(files, tmp_path / "o", "--agents", "latent", "--budget", "16"))
+    assert proc.returncode == 0, proc.stderr
+    other = run_cli("adapt", "--report", str(tmp_path / "p" / "records.jsonl"), str(tmp_path / "o" / "records.jsonl"),
+                    "--out", str(tmp_path / "x"))
+    assert other.returncode == 2 and "budget" in other.stderr

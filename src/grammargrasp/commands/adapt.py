@@ -50,8 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="Ray cluster to join, e.g. auto (with --backend ray)")
     p.add_argument("--no-episode-logs", action="store_true",
                    help="do not keep each run's per-episode JSONL under OUT/episodes")
-    p.add_argument("--report", type=Path, default=None, metavar="RECORDS",
-                   help="rebuild the tables and plots from this records.jsonl into --out, without simulating")
+    p.add_argument("--report", type=Path, nargs="+", default=None, metavar="RECORDS",
+                   help="rebuild the tables and plots from records.jsonl file(s) into --out, without simulating; "
+                   "several files (runs of other agents on the same pairs and settings) are merged")
     p.add_argument("--out", type=Path, default=Path("runs/adapt"), help="run folder (default runs/adapt)")
     p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON here")
     p.set_defaults(func=_adapt)
@@ -85,16 +86,45 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
     return {"summary": summary, "table": table}
 
 
-def report_command(args: argparse.Namespace) -> dict:
+def merge_runs(paths: list[Path]) -> tuple[list, dict | None]:
+    """Records of several adapt runs on the same pairs and settings (each with its own agents), merged.
+
+    The runs must share their pairs (pairs.json) and every setting but the agents and the weights; a
+    (agent, pair, seed) present twice is refused. -> (records, settings with the agents joined and the
+    weights per agent)."""
+    from ..errors import InputError
     from ..explore.adapt import read_records
 
-    records = read_records(args.report)
-    from ..errors import InputError
+    records, infos, seen = [], [], set()
+    for path in paths:
+        recs = read_records(path)
+        if not recs:
+            raise InputError(f"{path}: no records")
+        for r in recs:
+            if r.key in seen:
+                raise InputError(f"{path}: run {r.agent} {r.pair} seed {r.seed} is in two of the files")
+            seen.add(r.key)
+        records += recs
+        pairs_file = path.with_name("pairs.json")
+        infos.append((path, json.loads(pairs_file.read_text()) if pairs_file.is_file() else {}))
+    first = infos[0][1].get("settings")
+    if len(infos) == 1 or first is None:
+        return records, first
+    shared = ("agents", "weights")
+    settings = {**{k: v for k, v in first.items() if k not in shared}, "agents": [], "weights_by_agent": {}}
+    for path, info in infos:
+        s = info.get("settings") or {}
+        diff = sorted(k for k in set(s) | set(first) if k not in shared and s.get(k) != first.get(k))
+        if diff or info.get("pairs") != infos[0][1].get("pairs"):
+            raise InputError(f"{path}: another experiment ({', '.join(diff) or 'the pairs'} differ): merge only "
+                             "runs on the same pairs and settings")
+        settings["agents"] += s.get("agents", [])
+        settings["weights_by_agent"].update({a: s.get("weights") for a in s.get("agents", [])})
+    return records, settings
 
-    if not records:
-        raise InputError(f"{args.report}: no records")
-    pairs_file = args.report.with_name("pairs.json")
-    settings = json.loads(pairs_file.read_text())["settings"] if pairs_file.is_file() else None
+
+def report_command(args: argparse.Namespace) -> dict:
+    records, settings = merge_runs(list(args.report))
     window = (settings or {}).get("window", args.window)
     threshold = (settings or {}).get("threshold", args.threshold)
     args.out.mkdir(parents=True, exist_ok=True)
