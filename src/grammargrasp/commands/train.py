@@ -28,6 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "(ae3; default runs/ae2)")
     p.add_argument("--grasps", help="grasp dataset (ae3): grasp-aware training with the grasp-quality head; "
                    "without it AE3 is trained on random pairs, the paper's pairing (docs/grasps.md)")
+    p.add_argument("--head-weight", type=float, default=1.0,
+                   help="weight of the grasp head's success cross-entropy (ae3 --grasps; default 1)")
     p.add_argument("--epochs", type=int, default=50, help="maximum epochs (default 50)")
     p.add_argument("--batch-size", type=positive_int, default=256, help="samples or pairs per step (default 256)")
     p.add_argument("--latent", type=positive_int, help="latent size m_T / m_G / m_C (default 32 / 48 / 32)")
@@ -60,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
             ae1, ae2 = (str(resolve(a)) if a in NAMED else a for a in (args.ae1, args.ae2))
             cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=ae1, ae2=ae2,
-                                grasps=args.grasps or "", **common), train_ae3
+                                grasps=args.grasps or "", head_weight=args.head_weight, **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
     res = fn(cfg, resume=args.resume)
