@@ -335,21 +335,23 @@ def test_grasp_aware_weights_carry_the_head_and_its_bank(files):
     assert ae1.config.latent == g.ae1.config.latent
 
 
-def test_learnt_start_is_the_best_scored_bank_grasp_and_runs_no_episode(world, files):
+def test_learnt_start_is_the_best_scored_free_bank_grasp(world, files):
+    from grammargrasp.explore import finalize_poses
+
     task = Task(0, 0)
     s = world.target(0)
     pose = world.learnt_start(task)
     poses, _, scores = world.grammarizer.start_candidates(
         s.voxels[None].astype(np.uint8), s.physical[None], s.environment[None],
         world.fingertip(0).voxels(16)[None].astype(np.uint8))
-    best = poses[int(np.argmax(scores))]
-    np.testing.assert_allclose(pose[:3], best[:3], atol=1e-6)
-    np.testing.assert_allclose(abs(pose[3:] @ best[3:]), 1.0, atol=1e-6)  # one rotation (q ~ -q)
+    ranked = finalize_poses(poses.astype(np.float64), 0.2)[np.argsort(-scores, kind="stable")]
+    free = ~world.evaluator(task).starts_in_collision(ranked)
+    assert free.any()
+    np.testing.assert_allclose(pose, ranked[np.argmax(free)], atol=1e-9)  # the best whose hand starts free
     bank = world.grammarizer.head.bank.numpy()
     np.testing.assert_allclose(poses[:, :3] - s.physical[1:4], bank[:, :3], atol=1e-6)  # offsets from the COM
     learned = world.learned_start_pose_space(task).to_poses(np.array([[0, 0, 0, 1.0, 0, 0, 0]])).poses[0]
     np.testing.assert_allclose(learned, pose, atol=1e-9)  # pose-learned-start starts exactly there
-    assert not world._scenes  # no simulator was built: the start costs no episode
 
 
 def test_screened_space_keeps_the_best_scored_candidates(world):

@@ -143,7 +143,10 @@ class TaskWorld:
                              "head: train them with `grammargrasp train ae3 --grasps ...` or use the shipped ones")
         if task not in self._learnt:
             s = self.target(task.target)
-            self._learnt[task] = learnt_start(self.grammarizer, s, self.fingertip(task.fingertip), s.environment)
+            ev = self.evaluator(task)
+            collides = ev.starts_in_collision if self.backend == "serial" else None
+            self._learnt[task] = learnt_start(self.grammarizer, s, self.fingertip(task.fingertip), s.environment,
+                                              collides)
         return self._learnt[task][0]
 
     def encode(self, task: Task) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -209,10 +212,15 @@ SCREEN_OVERSAMPLE = 4
 """Candidates the screened latent agent draws per executed episode (the head keeps the best quarter)."""
 
 
-def learnt_start(grammarizer, sample: TargetSample, fingertip: Fingertip,
-                 environment: np.ndarray) -> tuple[np.ndarray, float]:
+def learnt_start(grammarizer, sample: TargetSample, fingertip: Fingertip, environment: np.ndarray,
+                 collides: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[np.ndarray, float]:
     """(pose (7,), score): the best-scored of the grasp head's bank of training grasps placed on this pair
-    (offsets from their part's centre of mass, added to this part's). Learnt, and no episode is run."""
+    (offsets from their part's centre of mass, added to this part's). Learnt, and no episode is run.
+
+    ``collides`` ((B, 7) poses -> (B,) bool, the simulator's start-collision check: geometry only, no
+    physics step) skips candidates whose open hand would start inside the part or the table: those fail
+    at once whatever the search does around them, and the head cannot see the exact mesh.
+    """
     n_t, n_g = grammarizer.ae1.config.grid_n, grammarizer.ae2.config.grid_n
     if sample.voxels.shape[0] != n_t:
         raise InputError(f"the weights are for a {n_t}^3 target grid, the part is voxelized at "
@@ -220,9 +228,17 @@ def learnt_start(grammarizer, sample: TargetSample, fingertip: Fingertip,
     poses, _, scores = grammarizer.start_candidates(
         sample.voxels[None].astype(np.uint8), sample.physical[None], np.asarray(environment)[None],
         fingertip.voxels(n_g)[None].astype(np.uint8))
-    i = int(np.argmax(scores))  # the first of the best
-    pose = finalize_poses(np.asarray(poses[i], dtype=np.float64)[None], PoseSpaceConfig().workspace)[0]
-    return pose, float(scores[i])
+    ranked = finalize_poses(np.asarray(poses, dtype=np.float64), PoseSpaceConfig().workspace)
+    order = np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable")  # best first, ties by bank order
+    i = int(order[0])
+    if collides is not None:
+        for start in range(0, len(order), 64):  # checked in blocks, best first; the first free one wins
+            block = order[start : start + 64]
+            free = ~np.asarray(collides(ranked[block]), dtype=bool)
+            if free.any():
+                i = int(block[np.argmax(free)])
+                break
+    return ranked[i], float(scores[i])
 
 
 def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray, p0: np.ndarray,
@@ -437,7 +453,10 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
         if grammarizer is None:
             raise InputError("the latent space needs autoencoder weights (--weights)")
         if grammarizer.grasp_aware:  # the learnt start and the head's screen (module docstring)
-            p0 = learnt_start(grammarizer, sample, fingertip, env.vector)[0]
+            check = GraspEvaluator(SimTarget(sample.mesh, friction=float(sample.physical[7])), fingertip, env,
+                                   backend="serial")
+            with check:
+                p0 = learnt_start(grammarizer, sample, fingertip, env.vector, check.starts_in_collision)[0]
         search = latent_space(grammarizer, *encode_task(grammarizer, sample, fingertip, env.vector, p0), p0)
     elif space == "pose":
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
