@@ -19,3 +19,19 @@ def test_the_docs_tables_come_from_the_committed_records(folder):
     assert len(records) == 600  # 20 pairs of each change x 5 seeds x 3 agents
     table = adaptation_table(summarize(records))
     assert table in (ROOT / "docs" / "adapt-shipped.md").read_text()
+
+
+def test_the_grasp_aware_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md: the grasp-aware agents' records merged with the baselines' (which do not
+    depend on the weights) regenerate its adaptation table exactly."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    records, settings = merge_runs([data / "adapt-grasp-aware" / "records.jsonl",
+                                    data / "adapt-baselines" / "records.jsonl"])
+    assert len(records) == 320  # 20 pairs of each change x 2 seeds x 4 agents
+    assert sorted(settings["agents"]) == ["latent", "pose", "pose-learned-start", "pose-reanchored"]
+    table = adaptation_table(summarize(records))
+    assert table in (ROOT / "docs" / "grasp-aware.md").read_text()
