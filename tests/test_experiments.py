@@ -193,7 +193,7 @@ def test_records_are_the_same_bytes_on_one_or_two_processes_and_after_a_kill(fil
     config = AdaptExperiment(pairs_per_kind=1, seeds=2, budget=15, window=5, presearch=12, split="all")
     kw = dict(training=side["training"], weights_id="tiny", progress=False, episode_logs=False)
     serial = run_experiment(spec, config, tmp_path / "s", **kw)
-    assert len(serial) == 2 * 2 * 3
+    assert len(serial) == 2 * 2 * 4  # 2 pairs x 2 seeds x the 4 default agents
     data = (tmp_path / "s" / "records.jsonl").read_bytes()
     run_experiment(spec, config, tmp_path / "p", backend="process", workers=2, **kw)
     assert (tmp_path / "p" / "records.jsonl").read_bytes() == data
