@@ -94,6 +94,35 @@ def render_states(scene: Scene, states: list, width: int = 640, height: int = 48
     return frames
 
 
+def placed_state(scene: Scene, pose: object) -> tuple[str, np.ndarray, np.ndarray]:
+    """A recorded state with the open hand at the grasp pose and the part at rest: no physics is run."""
+    from .episode import validate_pose
+
+    p = validate_pose(pose, scene.config.workspace, scene.config.quat_tolerance)
+    scene.reset(np.array([0.0, 0.0, scene.rest_height]) + p[:3], p[3:])
+    return ("start", scene.data.qpos.copy(), scene.data.mocap_pos.copy())
+
+
+def record_episode(scene: Scene, pose: object, every: int = 1) -> tuple[GraspOutcome, list]:
+    """Run one episode keeping its states every ``every`` steps; (outcome, states). An episode that runs no
+    physics (start in collision) keeps one state: the hand at the grasp pose."""
+    rec = StateRecorder(every=every)
+    outcome = run_episode(scene, pose, recorder=rec)
+    return outcome, rec.states or [placed_state(scene, pose)]
+
+
+def picture_state(states: list) -> tuple[str, np.ndarray, np.ndarray]:
+    """The state a picture of a grasp shows: the last of the hold, else the last one."""
+    held = [st for st in states if st[0] == "hold"]
+    return held[-1] if held else states[-1]
+
+
+def grasp_picture(scene: Scene, pose: object, width: int = 640, height: int = 480) -> tuple[GraspOutcome, np.ndarray]:
+    """Run one episode; (outcome, (height, width, 3) uint8 picture of the grasp at the end of the hold)."""
+    outcome, states = record_episode(scene, pose)
+    return outcome, render_states(scene, [picture_state(states)], width, height)[0]
+
+
 def render_episode(scene: Scene, pose: object, out: str | Path, width: int = 640,
                    height: int = 480) -> GraspOutcome:
     """Run one episode and write a PNG (the grasp at the end of the hold) or a GIF (the whole episode)."""
@@ -101,16 +130,12 @@ def render_episode(scene: Scene, pose: object, out: str | Path, width: int = 640
     suffix = out.suffix.lower()
     if suffix not in (".png", ".gif"):
         raise InputError(f"render output {out} must end in .png or .gif")
-    rec = StateRecorder(every=20 if suffix == ".gif" else 1)
-    outcome = run_episode(scene, pose, recorder=rec)
-    if not rec.states:  # no physics ran (start in collision): show the hand at the grasp pose
-        _place_at_grasp(scene, pose)
-        rec.snapshot("start", scene)
-    states = rec.states
     if suffix == ".png":
-        held = [i for i, st in enumerate(states) if st[0] == "hold"]
-        states = [states[held[-1] if held else -1]]
-    frames = render_states(scene, states, width, height)
+        outcome, frame = grasp_picture(scene, pose, width, height)
+        frames = [frame]
+    else:
+        outcome, states = record_episode(scene, pose, every=20)
+        frames = render_states(scene, states, width, height)
     out.parent.mkdir(parents=True, exist_ok=True)
     from PIL import Image
 
@@ -120,10 +145,3 @@ def render_episode(scene: Scene, pose: object, out: str | Path, width: int = 640
     else:
         images[0].save(out, save_all=True, append_images=images[1:], duration=40, loop=0)
     return outcome
-
-
-def _place_at_grasp(scene: Scene, pose: object) -> None:
-    from .episode import validate_pose
-
-    p = validate_pose(pose, scene.config.workspace, scene.config.quat_tolerance)
-    scene.reset(np.array([0.0, 0.0, scene.rest_height]) + p[:3], p[3:])
