@@ -84,6 +84,22 @@ class AdaptExperiment:
     seed: int = 0
     """Seed of the pair selection (runs use seeds 0..seeds-1)."""
 
+    def __post_init__(self) -> None:
+        for name, flag in (("pairs_per_kind", "pairs"), ("seeds", "seeds"), ("budget", "budget"),
+                           ("window", "window"), ("presearch", "presearch")):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v <= 0:
+                raise InputError(f"AdaptExperiment.{name} (--{flag}) must be a positive integer, got {v!r}")
+        if not 0 < self.threshold <= 1:
+            raise InputError(f"AdaptExperiment.threshold (--threshold) must lie in (0, 1], got {self.threshold}")
+        object.__setattr__(self, "kinds", tuple(self.kinds))
+        object.__setattr__(self, "agents", tuple(self.agents))
+        if not self.kinds or any(k not in ("gripper", "target") for k in self.kinds):
+            raise InputError(f"AdaptExperiment.kinds {self.kinds}: use gripper and/or target "
+                             "(--changes gripper,target)")
+        if self.split not in SPLITS:
+            raise InputError(f"AdaptExperiment.split {self.split!r} (--split): choose one of {', '.join(SPLITS)}")
+
 
 @dataclass(frozen=True)
 class WorldSpec:
@@ -247,3 +263,46 @@ def _asdict(config) -> dict:
     import dataclasses
 
     return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
+
+
+@dataclass(frozen=True)
+class AdaptResult:
+    """What :func:`run_adapt` returns."""
+
+    records: list
+    """One :class:`~grammargrasp.explore.AdaptRecord` per (pair, seed, agent) run, in the fixed job order."""
+    settings: dict
+    """The experiment's settings, as kept in OUT/pairs.json."""
+
+
+def run_adapt(targets: str | Path, fingertips: str | Path, out: str | Path,
+              config: AdaptExperiment = AdaptExperiment(), weights: str | Path | None = None,
+              backend: str = "serial", workers: int = 1, address: str | None = None, episode_logs: bool = True,
+              progress: bool = True) -> AdaptResult:
+    """Run (or resume) the adaptation experiment into ``out``: what ``grammargrasp adapt`` runs.
+
+    Checks that the datasets open and that the weights' grid is the targets', then runs
+    :func:`run_experiment` (pairs in OUT/pairs.json, records in OUT/records.jsonl, resumable).
+    ``weights``: an AE3 checkpoint or run folder, a shipped name, or None for the shipped grasp-aware
+    weights. ``explore.summarize(result.records)`` gives the tables' figures.
+    """
+    from . import weights as shipped
+    from .dataset import open_dataset
+    from .parallel import check_backend
+
+    targets, fingertips, out = Path(targets), Path(fingertips), Path(out)
+    check_backend(backend, workers, address)
+    with open_dataset(targets, "targets", ("samples/voxels",)) as f:
+        grid_t = int(f.attrs["grid_n"])
+    with open_dataset(fingertips, "fingertips", ("designs/voxels",)):
+        pass
+    grammarizer, side = shipped.load(weights)
+    if grammarizer.ae1.config.grid_n != grid_t:
+        raise InputError(f"the weights are for a {grammarizer.ae1.config.grid_n}^3 target grid, {targets} is "
+                         f"{grid_t}^3: use matching weights or data")
+    spec = WorldSpec(str(targets.resolve()), str(fingertips.resolve()),
+                     None if weights is None else str(shipped.resolve(weights).resolve()))
+    records = run_experiment(spec, config, out, side.get("training"), side.get("weights_sha256", ""),
+                             backend=backend, workers=workers, address=address, progress=progress,
+                             episode_logs=episode_logs)
+    return AdaptResult(records, json.loads((out / "pairs.json").read_text())["settings"])

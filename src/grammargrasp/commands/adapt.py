@@ -132,11 +132,8 @@ def report_command(args: argparse.Namespace) -> dict:
 
 
 def adapt_command(args: argparse.Namespace) -> dict:
-    from .. import weights
-    from ..adaptation import AdaptExperiment, WorldSpec, run_experiment
-    from ..dataset import open_dataset
+    from ..adaptation import AdaptExperiment, run_adapt
     from ..errors import InputError
-    from ..parallel import check_backend
     from .outputs import check_output
 
     check_output(args.out / "records.jsonl", "out")  # --out is a folder here
@@ -144,35 +141,19 @@ def adapt_command(args: argparse.Namespace) -> dict:
         return report_command(args)
     if args.targets is None or args.fingertips is None:
         raise InputError("--targets and --fingertips are required (or --report RECORDS to rebuild a report)")
-    for name in ("pairs", "seeds", "budget", "window", "presearch", "workers"):
-        if getattr(args, name) <= 0:
-            raise InputError(f"--{name} must be positive, got {getattr(args, name)}")
-    if not 0 < args.threshold <= 1:
-        raise InputError(f"--threshold must lie in (0, 1], got {args.threshold}")
-    kinds = tuple(k.strip() for k in args.changes.split(",") if k.strip())
-    if not kinds or any(k not in ("gripper", "target") for k in kinds):
-        raise InputError(f"--changes {args.changes!r}: use gripper, target or gripper,target")
-    agents = tuple(a.strip() for a in args.agents.split(",") if a.strip())
-    backend = args.backend or ("process" if args.workers > 1 else "serial")
-    check_backend(backend, args.workers, args.address)
-    with open_dataset(args.targets, "targets", ("samples/voxels",)) as f:
-        grid_t = int(f.attrs["grid_n"])
-    with open_dataset(args.fingertips, "fingertips", ("designs/voxels",)):
-        pass
-    grammarizer, side = weights.load(args.weights)
-    if grammarizer.ae1.config.grid_n != grid_t:
-        raise InputError(f"the weights are for a {grammarizer.ae1.config.grid_n}^3 target grid, {args.targets} is "
-                         f"{grid_t}^3: use matching weights or data")
     config = AdaptExperiment(pairs_per_kind=args.pairs, seeds=args.seeds, budget=args.budget, window=args.window,
                              threshold=args.threshold, presearch=args.presearch, explorer=args.explorer,
-                             kinds=kinds, agents=agents, split=args.split, seed=args.seed)
-    spec = WorldSpec(str(args.targets.resolve()), str(args.fingertips.resolve()),
-                     None if args.weights is None else str(weights.resolve(args.weights).resolve()))
-    records = run_experiment(spec, config, args.out, side.get("training"), side.get("weights_sha256", ""),
-                             backend=backend, workers=args.workers, address=args.address,
-                             episode_logs=not args.no_episode_logs)
-    settings = json.loads((args.out / "pairs.json").read_text())["settings"]
-    return write_report(records, args.out, args.window, args.threshold, settings, args.json)
+                             kinds=_names(args.changes), agents=_names(args.agents), split=args.split,
+                             seed=args.seed)
+    r = run_adapt(args.targets, args.fingertips, args.out, config, args.weights,
+                  backend=args.backend or ("process" if args.workers > 1 else "serial"), workers=args.workers,
+                  address=args.address, episode_logs=not args.no_episode_logs)
+    return write_report(r.records, args.out, args.window, args.threshold, r.settings, args.json)
+
+
+def _names(text: str) -> tuple[str, ...]:
+    """``"a, b,"`` -> ("a", "b")."""
+    return tuple(k.strip() for k in text.split(",") if k.strip())
 
 
 def _adapt(args: argparse.Namespace) -> int:

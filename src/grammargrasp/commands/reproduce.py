@@ -63,8 +63,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backend: str | None = None,
               address: str | None = None) -> Path:
     """Run (or resume) every stage into ``out`` and write ``out/report.md``; returns its path."""
-    from ..commands.adapt import adapt_command
-    from ..experiments import DEFAULT_AGENTS
+    from ..adaptation import AdaptExperiment, run_adapt
+    from ..commands.adapt import write_report
     from ..fingertips.data import FingertipDataConfig, generate_fingertips
     from ..grasps import GraspDataConfig, generate_grasps
     from ..metrics import evaluate_checkpoint
@@ -122,13 +122,13 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
         write_text(metrics_file, json.dumps(m, indent=1, default=float))
 
     stage("evaluate", evaluate)
-    adapt_args = argparse.Namespace(targets=targets, fingertips=tips, weights=str(runs["ae3"]), pairs=s.pairs,
-                                    seeds=s.seeds, budget=s.budget, window=20, threshold=0.8,
-                                    changes="gripper,target", explorer="power", presearch=24, seed=seed,
-                                    agents=",".join(DEFAULT_AGENTS), split="test", workers=workers,
-                                    backend=backend, address=address, no_episode_logs=False, report=None,
-                                    out=out / "adapt", json=None)
-    stage("adapt", lambda: adapt_command(adapt_args))
+    def adapt() -> None:
+        config = AdaptExperiment(pairs_per_kind=s.pairs, seeds=s.seeds, budget=s.budget, seed=seed)
+        r = run_adapt(targets, tips, out / "adapt", config, runs["ae3"],
+                      backend=backend or ("process" if workers > 1 else "serial"), workers=workers, address=address)
+        write_report(r.records, out / "adapt", config.window, config.threshold, r.settings)
+
+    stage("adapt", adapt)
     m = json.loads(metrics_file.read_text())
     summary = json.loads((out / "adapt" / "summary.json").read_text())
     ae = {"ae1_accuracy": 100 * m["ae1"]["accuracy"], "ae1_iou": m["ae1"]["iou"],
