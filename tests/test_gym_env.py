@@ -137,7 +137,7 @@ def test_bad_input_is_one_clear_error(data):
 
 def test_without_gymnasium_the_env_asks_for_the_extra():
     code = ("import sys; sys.modules['gymnasium'] = None\n"
-            "from grammargrasp.errors import InputError\n"
-            "try:\n    import grammargrasp.gym_env\nexcept InputError as e:\n    print(e)")
+            "import grammargrasp as gg\n"
+            "try:\n    gg.GraspEnv\nexcept gg.InputError as e:\n    print(e)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "grammargrasp.GraspEnv needs Gymnasium: pip install 'grammargrasp[gym]'"
