@@ -82,8 +82,10 @@ def test_resume_with_other_settings_is_refused(tmp_path):
     partial = tmp_path / "t.h5.partial"
     partial.mkdir()
     (partial / "manifest.json").write_text(json.dumps({"kind": "targets", "seed": 99}))
-    with pytest.raises(InputError, match="interrupted run with other settings"):
+    with pytest.raises(InputError, match="interrupted run with other settings") as err:
         generate_targets(out, SMALL, seed=0, progress=False)
+    assert "seed=99" in str(err.value) and "seed=0" in str(err.value)  # stored and requested values
+    assert f"delete {partial} to start over" in str(err.value)
 
 
 def test_truncated_and_foreign_files_are_refused(tmp_path):

@@ -109,6 +109,7 @@ def test_explore_command_finds_and_writes_the_best_grasp(files, tmp_path):
     other = run_cli("explore", "--target", f"{files['targets']}:7", "--fingertip", "flat", "--weights",
                     str(files["weights"]), "--budget", "20", "--seed", "3", "--out", str(tmp_path / "run"), "--resume")
     assert other.returncode == 2 and "other settings (seed, target)" in other.stderr  # issue 11.1
+    assert "stored seed=0" in other.stderr and "requested seed=3" in other.stderr
     trimesh.creation.box((10, 10, 10)).export(tmp_path / "wide.stl")  # fits the grid, not the hand
     wide = run_cli("explore", "--target", str(tmp_path / "wide.stl"), "--units", "cm", "--weights",
                    str(files["weights"]), "--out", str(tmp_path / "w"))

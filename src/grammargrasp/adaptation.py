@@ -19,6 +19,7 @@ from .atomic import atomic_output
 from .errors import InputError
 from .experiments import AGENTS, DEFAULT_AGENTS, Task, TaskWorld, feasible_pairs, make_agents
 from .explore import AdaptConfig, ChangePair
+from .runfolder import check_same_settings
 
 SPLITS = ("test", "val", "train", "all")
 """Task pools: the autoencoders' held-out test split (the default), validation, training, or everything."""
@@ -175,10 +176,7 @@ def select_pairs(world: TaskWorld, config: AdaptExperiment, out: Path, training:
     if pairs_file.exists():
         saved = json.loads(pairs_file.read_text())
         old = saved["settings"] if isinstance(saved["settings"], dict) else json.loads(saved["settings"])
-        differ = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
-        if differ:
-            raise InputError(f"{out} holds an experiment with other settings ({', '.join(differ)}): use another "
-                             "--out, or the same settings to resume")
+        check_same_settings(old, settings, out, "an experiment", "use the same settings to resume, or another --out")
         return [ChangePair(p["name"], p["kind"], Task(*p["before"]), Task(*p["after"])) for p in saved["pairs"]]
     pool_t, pool_g = task_pools(world.targets_path, world.fingertips_path, training, config.split)
     rng = np.random.default_rng(np.random.SeedSequence(config.seed))

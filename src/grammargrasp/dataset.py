@@ -29,6 +29,7 @@ from . import __version__
 from .atomic import atomic_output
 from .errors import InputError
 from .parallel import check_backend, map_unordered
+from .runfolder import check_same_settings
 
 FORMAT_VERSION = 1
 log = logging.getLogger(__name__)
@@ -126,11 +127,9 @@ def generate(
             previous = json.loads(manifest_path.read_text())
         except (OSError, ValueError):
             previous = None
-        if previous != json.loads(json.dumps(manifest)):
-            raise InputError(
-                f"{partial} holds an interrupted run with other settings: rerun with the same settings to "
-                f"resume, or delete {partial} to start over"
-            )
+        check_same_settings(previous if isinstance(previous, dict) else None, manifest, partial,
+                            "an interrupted run", f"rerun with the same settings to resume, or delete {partial} "
+                            "to start over")
         log.info("resuming from %s", partial)
     else:
         partial.mkdir()

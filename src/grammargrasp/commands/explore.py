@@ -46,6 +46,7 @@ def explore_command(args: argparse.Namespace) -> dict:
     from ..errors import InputError
     from ..experiments import explore_part, target_sample
     from ..fingertips import resolve_fingertip
+    from ..runfolder import check_same_settings
 
     if args.budget <= 0:
         raise InputError(f"--budget must be positive, got {args.budget}")
@@ -65,11 +66,8 @@ def explore_command(args: argparse.Namespace) -> dict:
                 "environment": None if env is None else list(env.vector) + [env.gravity]}
     settings_file = args.out / "settings.json"
     if args.resume and settings_file.exists():
-        old = json.loads(settings_file.read_text())
-        differ = sorted(k for k in settings if old.get(k) != settings[k])
-        if differ:
-            raise InputError(f"{args.out} holds a run with other settings ({', '.join(differ)}): resume with the "
-                             "same settings, or choose another --out")
+        check_same_settings(json.loads(settings_file.read_text()), settings, args.out, "a run",
+                            "resume with the same settings, or choose another --out")
     args.out.mkdir(parents=True, exist_ok=True)
     if not settings_file.exists() or not args.resume:
         with atomic_output(settings_file) as tmp:

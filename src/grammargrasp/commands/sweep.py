@@ -43,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from ..checkpoint import read_sidecar
     from ..errors import InputError
     from ..report import strict_json, write_text
+    from ..runfolder import check_same_settings
     from ..sweep import SweepWorld, plan, run_sweep, summarize_sweep, sweep_markdown
 
     if args.out.exists() and not args.out.is_dir():
@@ -56,11 +57,8 @@ def run(args: argparse.Namespace) -> int:
                 "budget": args.budget, "split": args.split}
     sfile = args.out / "settings.json"
     if sfile.exists():
-        old = json.loads(sfile.read_text())
-        diff = sorted(k for k in settings if old.get(k) != settings[k])
-        if diff:
-            raise InputError(f"{args.out} holds a sweep with other settings ({', '.join(diff)}): choose another "
-                             "--out or delete it")
+        check_same_settings(json.loads(sfile.read_text()), settings, args.out, "a sweep",
+                            "rerun with the same settings to go on, or choose another --out")
     else:
         args.out.mkdir(parents=True, exist_ok=True)
         write_text(sfile, json.dumps(settings, indent=2) + "\n")
