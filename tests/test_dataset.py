@@ -88,6 +88,20 @@ def test_resume_with_other_settings_is_refused(tmp_path):
     assert f"delete {partial} to start over" in str(err.value)
 
 
+def test_overwrite_leaves_only_the_new_output_and_a_folder_is_refused_before_any_work(tmp_path):
+    tiny = TargetConfig(parts=2, samples=2)
+    out = generate_targets(tmp_path / "t.h5", tiny, seed=0, progress=False)
+    first = out.read_bytes()
+    generate_targets(out, tiny, seed=1, progress=False, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.h5"] and out.read_bytes() != first
+    (tmp_path / "dir").mkdir()
+    (tmp_path / "dir" / "keep").write_text("x")
+    with pytest.raises(InputError, match="is a folder: give a file name"):  # issue 11.2
+        generate_targets(tmp_path / "dir", tiny, seed=0, progress=False, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir", "t.h5"]  # no .dir.tmp, no dir.partial
+    assert (tmp_path / "dir" / "keep").read_text() == "x"
+
+
 def test_truncated_and_foreign_files_are_refused(tmp_path):
     out = generate_targets(tmp_path / "t.h5", SMALL, seed=0, progress=False)
     cut = tmp_path / "cut.h5"

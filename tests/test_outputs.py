@@ -20,6 +20,20 @@ def test_a_file_in_the_way_a_folder_for_a_file_and_a_bad_picture_suffix_are_refu
     check_output(tmp_path / "new" / "deeper" / "x.png", "plot")  # missing folders are fine: made on write
 
 
+def test_an_atomic_write_onto_a_folder_or_a_failed_one_leaves_nothing_behind(tmp_path):
+    from grammargrasp.atomic import atomic_output
+
+    (tmp_path / "dir").mkdir()
+    with pytest.raises(InputError, match="is a folder: give a file name"):
+        with atomic_output(tmp_path / "dir") as tmp:
+            tmp.write_text("x")
+    with pytest.raises(RuntimeError):
+        with atomic_output(tmp_path / "f.json") as tmp:
+            tmp.write_text("half")
+            raise RuntimeError
+    assert [p.name for p in tmp_path.iterdir()] == ["dir"] and not any((tmp_path / "dir").iterdir())
+
+
 def test_writes_make_missing_folders(tmp_path):
     p = write_text(tmp_path / "a" / "b" / "c.json", "{}\n")
     assert p.read_text() == "{}\n"
@@ -28,6 +42,7 @@ def test_writes_make_missing_folders(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["explore", "--target", "box:0.05", "--render", "best.bmp"], "must end in .png or .gif"),
     (["data", "targets", "--out", "FILE/t.h5"], "is a file, not a folder"),
+    (["data", "targets", "--count", "2", "--out", "DIR", "--overwrite"], "is a folder"),  # issue 11.2
     (["grasp", "--target", "box:0.05", "--pose", "0,0,0,0,1,0,0", "--json", "DIR"], "is a folder"),
     (["evaluate", "ae1", "--checkpoint", "w", "--data", "t.h5", "--plot", "FILE/p.png"], "is a file, not a folder"),
 ])

@@ -115,6 +115,8 @@ def generate(
     if workers <= 0:
         raise InputError(f"--workers must be positive, got {workers}")
     check_backend(backend, workers)
+    if out.is_dir():  # refused before any work: replacing a folder by the file would delete what it holds
+        raise InputError(f"--out {out} is a folder: give a file name, e.g. {out / (kind + '.h5')}")
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists: pass --overwrite to replace it, or choose another --out")
     if not out.parent.exists():
