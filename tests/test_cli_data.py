@@ -62,6 +62,21 @@ def test_bad_inputs_get_one_line_errors_and_leave_nothing_behind(tmp_path):
     assert leftovers == ["big.stl", "foreign.h5", "junk.stl", "keep.h5", "trunc.h5"]
 
 
+def test_import_mesh_takes_a_density_or_a_mass_not_both(tmp_path):
+    import json
+
+    trimesh.creation.box((4, 4, 4)).export(tmp_path / "cube.stl")
+    proc = run_cli("data", "import-mesh", "cube.stl", "--units", "cm", "--mass", "0.5", "--out", "c.h5", "--json",
+                   "c.json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "c.json").read_text())
+    assert summary["mass_kg"] == pytest.approx(0.5, rel=1e-9)
+    assert summary["density_kg_m3"] == pytest.approx(0.5 / 0.04**3, rel=1e-6)  # STL stores float32
+    assert_one_line_error(run_cli("data", "import-mesh", "cube.stl", "--units", "cm", "--mass", "0.5", "--density",
+                                  "7850", "--out", "d.h5", cwd=tmp_path), "--density", "--mass")
+    assert not (tmp_path / "d.h5").exists()
+
+
 def test_demo_runs_every_stage_with_the_shipped_weights(tmp_path):
     proc = run_cli("demo", "--out", "d", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr

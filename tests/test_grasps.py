@@ -117,7 +117,7 @@ def test_grasp_dataset_keeps_the_split_replays_and_is_the_same_for_any_worker_co
     sample, ft = read_target(data["targets"], int(tgt[pair[i]])), load_fingertip(data["fingertips"], int(tip[pair[i]]))
     from grammargrasp.environment import Environment
 
-    with GraspEvaluator(SimTarget(sample.mesh, friction=float(sample.physical[7])), ft,
+    with GraspEvaluator(SimTarget.from_sample(sample), ft,
                         Environment.from_vector(sample.environment), backend="serial") as ev:
         assert ev.evaluate(pose[i : i + 1])[0].success == bool(success[i])
     s = grasp_summary(a)

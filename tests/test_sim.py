@@ -298,3 +298,46 @@ def test_grasp_command_takes_a_pose_that_starts_with_a_minus_sign(tmp_path):
     import json
 
     assert json.loads((tmp_path / "g.json").read_text())["success"] in (True, False)
+
+
+def test_the_simulator_weighs_an_imported_part_at_its_own_density_or_mass(tmp_path):
+    """issue 11.6: --density was ignored (always PLA); the body's mass must be the physical vector's."""
+    import trimesh
+
+    from grammargrasp.io import read_target
+    from grammargrasp.userparts import import_mesh, write_imported
+
+    trimesh.creation.box((4, 4, 4)).export(tmp_path / "cube.stl")
+    pla = import_mesh(tmp_path / "cube.stl", "cm")
+    steel = import_mesh(tmp_path / "cube.stl", "cm", density=7850.0)
+    by_mass = import_mesh(tmp_path / "cube.stl", "cm", mass=0.3)
+    assert by_mass.physical[0] == pytest.approx(0.3, rel=1e-12)
+    with pytest.raises(InputError, match="not both"):
+        import_mesh(tmp_path / "cube.stl", "cm", density=7850.0, mass=0.3)
+    write_imported(tmp_path / "steel.h5", steel, 16, 0.12)
+    stored = read_target(tmp_path / "steel.h5", 0)
+    assert stored.density == pytest.approx(7850.0, rel=1e-9)
+    forces = []
+    for part in (pla, steel, by_mass, stored):
+        scene = Scene(SimTarget.from_sample(part), "flat")
+        m = scene.model
+        assert m.body_mass[scene.part_body] == pytest.approx(part.physical[0], rel=1e-9)
+        np.testing.assert_allclose(m.body_ipos[scene.part_body], part.physical[1:4], atol=1e-9)
+        assert sorted(m.body_inertia[scene.part_body]) == pytest.approx(part.physical[4:7], rel=1e-6)
+        if part is not stored:
+            o = run_episode(scene, CENTRED)
+            assert o.success
+            forces.append(o.least_holding_force_N)
+    assert forces[1] / forces[0] == pytest.approx(7850 / 1240, rel=0.2)  # Coulomb: the force grows with mass
+    assert forces[2] / forces[0] == pytest.approx(0.3 / (1240 * 0.04**3), rel=0.2)
+
+
+def test_a_generated_sample_keeps_the_datasets_density_exactly(tmp_path):
+    from grammargrasp.io import read_target
+    from grammargrasp.targets import TargetConfig, generate_targets
+
+    out = generate_targets(tmp_path / "t.h5", TargetConfig(parts=2, samples=2), seed=0, progress=False)
+    s = read_target(out, 1)
+    assert s.density == 1240.0  # bit for bit: generated datasets simulate as before
+    scene = Scene(SimTarget.from_sample(s), "flat")
+    assert scene.model.body_mass[scene.part_body] == pytest.approx(s.physical[0], rel=1e-9)

@@ -114,7 +114,7 @@ class TaskWorld:
             old.close()
         s = self.target(task.target)
         kw = {} if self.episode_config is None else {"config": self.episode_config}
-        ev = GraspEvaluator(SimTarget(s.mesh, friction=float(s.physical[7])), self.fingertip(task.fingertip),
+        ev = GraspEvaluator(SimTarget.from_sample(s), self.fingertip(task.fingertip),
                             self.environment(task), backend=self.backend, workers=self.workers, **kw)
         self._scenes[task] = ev
         return ev
@@ -453,7 +453,7 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
         if grammarizer is None:
             raise InputError("the latent space needs autoencoder weights (--weights)")
         if grammarizer.grasp_aware:  # the learnt start and the head's screen (module docstring)
-            check = GraspEvaluator(SimTarget(sample.mesh, friction=float(sample.physical[7])), fingertip, env,
+            check = GraspEvaluator(SimTarget.from_sample(sample), fingertip, env,
                                    backend="serial")
             with check:
                 p0 = learnt_start(grammarizer, sample, fingertip, env.vector, check.starts_in_collision)[0]
@@ -462,7 +462,7 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
     else:
         raise InputError(f"unknown space {space!r}: use latent or pose")
-    target = SimTarget(sample.mesh, friction=float(sample.physical[7]))
+    target = SimTarget.from_sample(sample)
     seen: list[tuple[float, list, dict]] = []  # (quality, pose, outcome) of this process's episodes
 
     with GraspEvaluator(target, fingertip, env, backend=backend, workers=workers) as ev:
@@ -493,4 +493,4 @@ def target_sample(spec: str, units: str | None = None, grid: int = 16) -> Target
         return read_target(*ref)
     part = import_mesh(spec, units, grid=grid)
     return TargetSample(voxels=part.voxels.astype(bool), physical=part.physical, environment=part.environment,
-                        mesh=part.mesh, label=-1, source=spec)
+                        mesh=part.mesh, label=-1, source=spec, density=part.density)

@@ -189,12 +189,19 @@ class TargetSample:
     mesh: Mesh
     label: int
     source: str
+    density: float
+    """Material density, kg/m^3: physical[0] (mass_kg) is density x the mesh's volume. The simulator weighs
+    the part with it, so its mass and inertia are the physical vector's."""
 
 
 def read_target(path: str | Path, index: int) -> TargetSample:
-    """Sample ``index`` of a target dataset, with its exact mesh rebuilt in the target frame."""
+    """Sample ``index`` of a target dataset, with its exact mesh rebuilt in the target frame.
+
+    A generated part's density is the dataset's (all its parts share it); an imported part's is its
+    mass over its mesh's volume, since each import may name its own (``--density``, ``--mass``)."""
     from .dataset import open_dataset
     from .targets import part_mesh
+    from .voxels import mass_properties
 
     with open_dataset(path, "targets", ("samples/voxels", "samples/physical", "parts/class_id")) as f:
         n = f["samples/voxels"].shape[0]
@@ -209,13 +216,20 @@ def read_target(path: str | Path, index: int) -> TargetSample:
                 mesh = part_mesh(cls, f["parts/params"][p], float(f["parts/stock_edge"][p]))
             else:
                 mesh = Mesh(f[f"meshes/{p}/vertices"][()], f[f"meshes/{p}/faces"][()])
+            mesh = mesh.transformed(transform)
+            physical = f["samples/physical"][index]
+            if cls >= 0 and "density" in f.attrs:
+                density = float(f.attrs["density"])
+            else:
+                density = float(physical[0]) / mass_properties(mesh, 1.0).volume  # physical[0]: mass_kg
             return TargetSample(
                 voxels=f["samples/voxels"][index].astype(bool),
-                physical=f["samples/physical"][index],
+                physical=physical,
                 environment=f["samples/environment"][index],
-                mesh=mesh.transformed(transform),
+                mesh=mesh,
                 label=int(f["samples/label"][index]),
                 source=f"{path}:{index}",
+                density=density,
             )
         except (OSError, KeyError) as exc:
             raise InputError(f"{path} is damaged or truncated ({exc.__class__.__name__}): regenerate it") from None

@@ -1,7 +1,9 @@
 """A user's CAD part as a target sample: voxels and physical vector, standalone or appended.
 
 The mesh is centred on the target grid by its bounding box (no rotation), voxelized exactly by ray
-parity, and its mass properties come from the mesh itself at the given density.
+parity, and its mass properties come from the mesh itself at the given density (or at the density that
+gives the given mass); the simulator uses the same density, so it weighs the part as its physical
+vector says.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ class ImportedPart:
     environment: np.ndarray  # (3,)
     shift: np.ndarray  # applied to centre the part, m
     extent: float  # side of the grid it was voxelized in, m
+    density: float  # kg/m^3: physical[0] (mass_kg) is density x the mesh's volume
 
     @property
     def size(self) -> np.ndarray:
@@ -40,10 +43,18 @@ class ImportedPart:
 
 
 def import_mesh(path: str | Path, units: str | None, grid: int = 16, extent: float = 0.12,
-                density: float = PLA_DENSITY, friction: float = 0.4,
-                environment: tuple[float, float, float] = DEFAULT_ENVIRONMENT) -> ImportedPart:
-    """Load, centre, check and voxelize a user's mesh; refuse a part that does not fit the grid."""
-    TargetConfig(parts=1, samples=1, grid=grid, extent=extent, density=density)  # validates
+                density: float | None = None, friction: float = 0.4,
+                environment: tuple[float, float, float] = DEFAULT_ENVIRONMENT,
+                mass: float | None = None) -> ImportedPart:
+    """Load, centre, check and voxelize a user's mesh; refuse a part that does not fit the grid.
+
+    The material is ``density`` (kg/m^3) or, given ``mass`` (kg) instead, the density that gives the
+    mesh that mass; with neither, PLA."""
+    if density is not None and mass is not None:
+        raise InputError("give the part's --density or its --mass, not both")
+    if mass is not None and not (np.isfinite(mass) and mass > 0):
+        raise InputError(f"--mass must be a positive number of kg, got {mass}")
+    TargetConfig(parts=1, samples=1, grid=grid, extent=extent, density=density or PLA_DENSITY)  # validates
     if not 0 < friction < 5:
         raise InputError(f"friction must be in (0, 5), got {friction}")
     mesh = load_mesh(path, units)
@@ -58,9 +69,12 @@ def import_mesh(path: str | Path, units: str | None, grid: int = 16, extent: flo
     vox = voxelize_mesh(centred, extent, grid).astype(np.uint8)
     if not vox.any():
         raise InputError(f"{path} is smaller than one {extent / grid * 1000:.1f} mm voxel: check --units")
+    if mass is not None:
+        density = mass / mass_properties(centred, 1.0).volume
+    density = PLA_DENSITY if density is None else float(density)
     props = mass_properties(centred, density)
     physical = np.concatenate([[props.mass], props.com, props.principal_moments, [friction]])
-    return ImportedPart(centred, vox, physical, np.asarray(environment, dtype=np.float64), shift, extent)
+    return ImportedPart(centred, vox, physical, np.asarray(environment, dtype=np.float64), shift, extent, density)
 
 
 def _rows(part: ImportedPart) -> dict[str, np.ndarray]:
@@ -84,7 +98,7 @@ def write_imported(out: str | Path, part: ImportedPart, grid: int, extent: float
     config = {"imported": str(source), "grid": grid, "extent": extent}
     with atomic_output(out) as tmp, h5py.File(tmp, "w") as f:
         write_attrs(f, "targets", config, 0, dataset_attrs(TargetConfig(parts=1, samples=1, grid=grid,
-                                                                         extent=extent)))
+                                                                         extent=extent, density=part.density)))
         for k, v in _rows(part).items():
             create_dataset(f, k, v.shape, v.dtype, resizable=True)[...] = v
         create_dataset(f, "samples/part_index", (1,), np.int64, resizable=True)[...] = 0

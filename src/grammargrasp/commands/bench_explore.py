@@ -43,7 +43,8 @@ def bench_explore(budget: int = 200, weights: str | None = None) -> dict:
     vox, _ = voxelize_part(part, Augmentation(np.array([1.0, 0, 0, 0]), 1.0), 16, config.extent)
     mp = mass_properties(mesh, config.density)
     physical = np.concatenate([[mp.mass], mp.com, mp.principal_moments, [spec.friction]])
-    sample = TargetSample(vox.astype(bool), physical, np.array([50.0, 20.0, 0.0]), mesh, spec.class_id, "blind_hole")
+    sample = TargetSample(vox.astype(bool), physical, np.array([50.0, 20.0, 0.0]), mesh, spec.class_id, "blind_hole",
+                          config.density)
     tip = default_fingertip("flat")
     try:
         grammarizer, _ = shipped.load(weights)

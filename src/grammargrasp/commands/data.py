@@ -50,7 +50,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="units of the file (guessed from its size, with a warning, if omitted)")
     m.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="cells per side (default 16)")
     m.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
-    m.add_argument("--density", type=float, default=1240.0, help="kg/m^3 (default 1240, PLA)")
+    material = m.add_mutually_exclusive_group()
+    material.add_argument("--density", type=float, default=None, help="kg/m^3 (default 1240, PLA)")
+    material.add_argument("--mass", type=float, default=None,
+                          help="the part's mass in kg, instead of --density (density = mass / volume)")
     m.add_argument("--friction", type=float, default=0.4, help="surface friction coefficient (default 0.4)")
     m.add_argument("--out", type=Path, default=None, help="write a one-sample target dataset here")
     m.add_argument("--append", type=Path, default=None, help="append the sample to this target dataset")
@@ -101,13 +104,13 @@ def _import_mesh(args: argparse.Namespace) -> int:
 
     if args.out is None and args.append is None and args.binvox is None:
         raise InputError("say where the sample goes: --out NEW.h5, --append DATASET.h5 and/or --binvox F.binvox")
-    part = import_mesh(args.mesh, args.units, args.grid, args.extent, args.density, args.friction)
+    part = import_mesh(args.mesh, args.units, args.grid, args.extent, args.density, args.friction, mass=args.mass)
     size = " x ".join(f"{s * 1000:.1f}" for s in part.size)
     mass, com, moments = part.physical[0], part.physical[1:4], part.physical[4:7]
-    print(f"{args.mesh}: {size} mm, mass {mass * 1000:.1f} g, {int(part.voxels.sum())} of "
+    print(f"{args.mesh}: {size} mm, mass {mass * 1000:.1f} g ({part.density:.0f} kg/m^3), {int(part.voxels.sum())} of "
           f"{args.grid ** 3} voxels occupied, principal moments {', '.join(f'{m:.3e}' for m in moments)} kg m^2")
     summary = {"mesh": str(args.mesh), "size_mm": [round(s * 1000, 3) for s in part.size],
-               "mass_kg": float(mass), "com_m": [float(c) for c in com],
+               "mass_kg": float(mass), "density_kg_m3": part.density, "com_m": [float(c) for c in com],
                "principal_moments_kgm2": [float(m) for m in moments], "voxels_occupied": int(part.voxels.sum())}
     if args.binvox is not None:
         write_binvox(args.binvox, part.voxels, (-args.extent / 2,) * 3, args.extent)

@@ -79,7 +79,7 @@ def explore_demo(out: Path, data: Path, seed: int, index: int = 7, budget: int =
     print(f"    best grasp: {'HELD' if o['success'] else 'FAILED (' + o['failure_reason'] + ')'}, quality "
           f"{o['quality']:.3f} (success {o['quality_success']:.2f} + stability {o['quality_stability']:.2f} + "
           f"force {o['quality_force']:.2f}) at [{pose}]")
-    scene = Scene(SimTarget(sample.mesh, friction=float(sample.physical[7])), tip)
+    scene = Scene(SimTarget.from_sample(sample), tip)
     picture = out / "best_grasp.png"
     render_episode(scene, r.best_pose, picture)
     print(f"    pictures: {picture}; every episode: {log}")

@@ -88,7 +88,7 @@ def explore_command(args: argparse.Namespace) -> dict:
         from ..sim import Scene, SimTarget
         from ..sim.render import render_episode
 
-        scene = Scene(SimTarget(sample.mesh, friction=float(sample.physical[7])), tip,
+        scene = Scene(SimTarget.from_sample(sample), tip,
                       env or Environment.from_vector(sample.environment))
         render_episode(scene, r.best_pose, args.render)
     return result

@@ -34,11 +34,11 @@ def load_target(spec: str, units: str | None = None):
         from ..io import read_target
 
         sample = read_target(*ref)
-        return SimTarget(sample.mesh, friction=float(sample.physical[7]), name=sample.source), sample.environment
+        return SimTarget.from_sample(sample, name=sample.source), sample.environment
     from ..userparts import import_mesh
 
     part = import_mesh(spec, units)
-    return SimTarget(part.mesh, friction=float(part.physical[7]), name=spec), None
+    return SimTarget.from_sample(part, name=spec), None
 
 
 def parse_pose(text: str) -> list[float]:

@@ -122,7 +122,7 @@ def grasp_chunk(config: dict, start: int, stop: int, seed: int) -> dict[str, np.
         if not graspable:
             continue
         env = Environment.from_vector(sample.environment)
-        with GraspEvaluator(SimTarget(sample.mesh, friction=float(sample.physical[7])), tip, env,
+        with GraspEvaluator(SimTarget.from_sample(sample), tip, env,
                             backend="serial") as ev:
             poses, codes = propose(sample.mesh, sample.physical[1:4], n, rng, cfg.sampler,
                                    collides=ev.starts_in_collision, variants=cfg.variants)

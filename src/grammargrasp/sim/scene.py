@@ -50,6 +50,12 @@ class SimTarget:
     name: str = "target"
     """Label for logs and reports."""
 
+    @classmethod
+    def from_sample(cls, sample, name: str = "target") -> SimTarget:
+        """The simulator's part for a target sample (io.TargetSample, userparts.ImportedPart): its mesh,
+        friction (physical[7], mu) and density, so the simulated mass and inertia are its physical vector's."""
+        return cls(sample.mesh, friction=float(sample.physical[7]), density=float(sample.density), name=name)
+
 
 @dataclass(frozen=True)
 class SceneOverrides:
