@@ -49,22 +49,35 @@ def test_units_are_converted_on_import(tmp_path, units, factor):
     assert part.voxels.sum() > 0
 
 
-def test_a_mesh_with_a_hole_is_repaired_and_an_open_shell_refused(tmp_path):
+def test_a_mesh_with_holes_is_repaired_or_voxelized_by_winding_number_and_an_open_shell_refused(tmp_path, caplog):
     box = trimesh.creation.box((3, 3, 3))
+    box.export(tmp_path / "box.stl")
+    closed = import_mesh(tmp_path / "box.stl", "cm")
     top = box.face_normals[:, 2] > 0.5
     holed = trimesh.Trimesh(box.vertices, box.faces[~top])  # the top face missing: a flat hole, safely closable
     holed.export(tmp_path / "holed.stl")
     assert import_mesh(tmp_path / "holed.stl", "cm").physical[0] == pytest.approx(1240 * 0.03**3, rel=1e-6)
-    sphere = trimesh.creation.icosphere(3, radius=2.0)
-    keep = sphere.triangles_center[:, 2] < 1.0  # a bowl: a large open rim
-    trimesh.Trimesh(sphere.vertices, sphere.faces[keep]).export(tmp_path / "bowl.stl")
-    with pytest.raises(InputError, match="not a closed solid"):
-        import_mesh(tmp_path / "bowl.stl", "cm")
+    assert "filling its flat holes" in caplog.text
+    # issue 11.7: holes that cannot be filled flat used to be refused ("not a closed solid")
     bent = np.abs(box.face_normals[:, 2]) < 0.5
     corner = np.flatnonzero(bent)[:1].tolist() + np.flatnonzero(top)[:1].tolist()  # a hole bent over an edge
     trimesh.Trimesh(box.vertices, np.delete(box.faces, corner, axis=0)).export(tmp_path / "bent.stl")
-    with pytest.raises(InputError, match="not a closed solid"):
-        import_mesh(tmp_path / "bent.stl", "cm")
+    part = import_mesh(tmp_path / "bent.stl", "cm")
+    assert "bent.stl is not a closed solid (4 boundary edges): voxelized by generalized winding number" in caplog.text
+    assert (part.voxels != closed.voxels).sum() <= 3  # nearly the closed box: only the cut corner differs
+    assert part.physical[0] == pytest.approx(closed.physical[0], rel=0.06)
+    sphere = trimesh.creation.icosphere(2, radius=2.0)
+    keep = sphere.triangles_center[:, 2] < 1.0  # a sphere scanned without its top: a large, uneven rim
+    trimesh.Trimesh(sphere.vertices, sphere.faces[keep]).export(tmp_path / "capless.stl")
+    capless = import_mesh(tmp_path / "capless.stl", "cm")
+    assert 0.8 < capless.physical[0] / (1240 * sphere.volume * 1e-6) < 0.95  # the cap is about 16 % of it
+    shell = sphere.triangles_center[:, 2] < 0.0  # a hemisphere shell: a bowl or half a ball? ambiguous
+    trimesh.Trimesh(sphere.vertices, sphere.faces[shell]).export(tmp_path / "bowl.stl")
+    with pytest.raises(InputError, match="not a closed solid .* ambiguous"):
+        import_mesh(tmp_path / "bowl.stl", "cm")
+    trimesh.Trimesh([[0, 0, 0], [3, 0, 0], [3, 3, 0], [0, 3, 0]], [[0, 1, 2], [0, 2, 3]]).export(tmp_path / "sheet.stl")
+    with pytest.raises(InputError, match="not a closed solid .* no volume"):
+        import_mesh(tmp_path / "sheet.stl", "cm")
 
 
 def test_bad_mesh_files_get_one_line_errors(tmp_path):

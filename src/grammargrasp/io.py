@@ -100,7 +100,10 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
     """Read an STL/OBJ/PLY mesh, convert it to metres and make sure it is a closed solid.
 
     A mesh that is not watertight is repaired (merged vertices, filled holes, consistent normals)
-    when that makes it watertight; otherwise it is refused. ``units=None`` guesses, with a warning.
+    when its holes are flat; otherwise (a scan with holes, a self-intersecting export) its solid is
+    what its generalized winding number encloses (:func:`.winding.winding_solid`), with a warning, and
+    only a mesh whose inside is ambiguous (a sheet, an open shell) is refused. ``units=None`` guesses,
+    with a warning.
     """
     import trimesh
 
@@ -127,7 +130,11 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
         units = guess_units(float(np.max(loaded.extents)))
         log.warning("no --units given for %s: guessing '%s' from its size; pass --units to be sure", path, units)
     if not loaded.is_watertight:
-        loaded = _repair(loaded, path)
+        repaired = _fill_flat_holes(loaded, path)
+        if repaired is None:
+            solid = _winding_solid(loaded, path)
+            return Mesh(solid.vertices * UNITS[units], solid.faces)
+        loaded = repaired
     if loaded.volume < 0:
         loaded.invert()
     if not loaded.volume > 0:
@@ -136,8 +143,8 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
                 np.asarray(loaded.faces, dtype=np.int64))
 
 
-def _repair(mesh, path: Path):
-    """Close a mesh's holes when that is unambiguous: every hole's rim lies in one plane."""
+def _fill_flat_holes(mesh, path: Path):
+    """Close a mesh's holes when that is unambiguous: every hole's rim lies in one plane; else None."""
     import trimesh
 
     repaired = mesh.copy()
@@ -156,10 +163,32 @@ def _repair(mesh, path: Path):
         trimesh.repair.fill_holes(repaired)
         trimesh.repair.fix_normals(repaired)
     if not (safe and repaired.is_watertight and repaired.is_winding_consistent):
-        raise InputError(f"{path} is not a closed solid (open edges that cannot be filled unambiguously): "
-                         "repair it in your CAD tool")
+        return None
     log.warning("%s was not watertight; repaired by filling its flat holes", path)
     return repaired
+
+
+def _winding_solid(mesh, path: Path) -> Mesh:
+    """The solid a mesh with holes (or self-intersections) encloses by its winding number, in file units."""
+    import trimesh
+
+    from .winding import WINDING_CELLS, winding_solid
+
+    fixed = mesh.copy()
+    trimesh.repair.fix_winding(fixed)  # one orientation per connected piece, as the winding number needs
+    _, counts = np.unique(fixed.edges_sorted, axis=0, return_counts=True)
+    flaws = [f"{n} {what}" for n, what in ((int((counts == 1).sum()), "boundary edges"),
+                                           (int((counts > 2).sum()), "edges shared by 3+ faces")) if n]
+    what = ", ".join(flaws) or "not watertight"
+    log.info("%s: winding numbers of %d triangles at up to %d points", path, len(fixed.faces), WINDING_CELLS**3)
+    try:
+        solid, median = winding_solid(Mesh(np.asarray(fixed.vertices, dtype=np.float64),
+                                           np.asarray(fixed.faces, dtype=np.int64)))
+    except InputError as exc:
+        raise InputError(f"{path} is not a closed solid ({what}), and {exc}") from None
+    log.warning("%s is not a closed solid (%s): voxelized by generalized winding number (%d cells along its "
+                "longest side, median winding number %.2f inside)", path, what, WINDING_CELLS, median)
+    return solid
 
 
 def write_mesh(path: str | Path, mesh: Mesh) -> None:

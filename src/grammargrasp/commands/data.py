@@ -42,8 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     m = dsub.add_parser(
         "import-mesh", help="turn your CAD part (STL/OBJ/PLY) into a target sample",
-        description="Read a closed mesh, convert units, centre it in the target grid, voxelize it exactly and "
-        "compute its mass properties. Writes a one-sample dataset (--out), appends it to an existing "
+        description="Read a mesh, convert units, centre it in the target grid, voxelize it exactly and "
+        "compute its mass properties (a mesh with holes is filled where they are flat, else voxelized by its "
+        "generalized winding number, with a warning). Writes a one-sample dataset (--out), appends it to an existing "
         "dataset (--append), and/or writes a binvox file (--binvox).")
     m.add_argument("mesh", type=Path, help="PART.stl / .obj / .ply")
     m.add_argument("--units", choices=("m", "cm", "mm"), default=None,
