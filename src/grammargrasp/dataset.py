@@ -29,6 +29,7 @@ from . import __version__
 from .atomic import atomic_output
 from .errors import InputError
 from .parallel import check_backend, map_unordered
+from .runfolder import check_same_settings
 
 FORMAT_VERSION = 1
 log = logging.getLogger(__name__)
@@ -114,6 +115,8 @@ def generate(
     if workers <= 0:
         raise InputError(f"--workers must be positive, got {workers}")
     check_backend(backend, workers)
+    if out.is_dir():  # refused before any work: replacing a folder by the file would delete what it holds
+        raise InputError(f"--out {out} is a folder: give a file name, e.g. {out / (kind + '.h5')}")
     if out.exists() and not overwrite:
         raise InputError(f"{out} already exists: pass --overwrite to replace it, or choose another --out")
     if not out.parent.exists():
@@ -126,11 +129,9 @@ def generate(
             previous = json.loads(manifest_path.read_text())
         except (OSError, ValueError):
             previous = None
-        if previous != json.loads(json.dumps(manifest)):
-            raise InputError(
-                f"{partial} holds an interrupted run with other settings: rerun with the same settings to "
-                f"resume, or delete {partial} to start over"
-            )
+        check_same_settings(previous if isinstance(previous, dict) else None, manifest, partial,
+                            "an interrupted run", f"rerun with the same settings to resume, or delete {partial} "
+                            "to start over")
         log.info("resuming from %s", partial)
     else:
         partial.mkdir()

@@ -100,7 +100,10 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
     """Read an STL/OBJ/PLY mesh, convert it to metres and make sure it is a closed solid.
 
     A mesh that is not watertight is repaired (merged vertices, filled holes, consistent normals)
-    when that makes it watertight; otherwise it is refused. ``units=None`` guesses, with a warning.
+    when its holes are flat; otherwise (a scan with holes, a self-intersecting export) its solid is
+    what its generalized winding number encloses (:func:`.winding.winding_solid`), with a warning, and
+    only a mesh whose inside is ambiguous (a sheet, an open shell) is refused. ``units=None`` guesses,
+    with a warning.
     """
     import trimesh
 
@@ -127,7 +130,11 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
         units = guess_units(float(np.max(loaded.extents)))
         log.warning("no --units given for %s: guessing '%s' from its size; pass --units to be sure", path, units)
     if not loaded.is_watertight:
-        loaded = _repair(loaded, path)
+        repaired = _fill_flat_holes(loaded, path)
+        if repaired is None:
+            solid = _winding_solid(loaded, path)
+            return Mesh(solid.vertices * UNITS[units], solid.faces)
+        loaded = repaired
     if loaded.volume < 0:
         loaded.invert()
     if not loaded.volume > 0:
@@ -136,8 +143,8 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
                 np.asarray(loaded.faces, dtype=np.int64))
 
 
-def _repair(mesh, path: Path):
-    """Close a mesh's holes when that is unambiguous: every hole's rim lies in one plane."""
+def _fill_flat_holes(mesh, path: Path):
+    """Close a mesh's holes when that is unambiguous: every hole's rim lies in one plane; else None."""
     import trimesh
 
     repaired = mesh.copy()
@@ -156,10 +163,32 @@ def _repair(mesh, path: Path):
         trimesh.repair.fill_holes(repaired)
         trimesh.repair.fix_normals(repaired)
     if not (safe and repaired.is_watertight and repaired.is_winding_consistent):
-        raise InputError(f"{path} is not a closed solid (open edges that cannot be filled unambiguously): "
-                         "repair it in your CAD tool")
+        return None
     log.warning("%s was not watertight; repaired by filling its flat holes", path)
     return repaired
+
+
+def _winding_solid(mesh, path: Path) -> Mesh:
+    """The solid a mesh with holes (or self-intersections) encloses by its winding number, in file units."""
+    import trimesh
+
+    from .winding import WINDING_CELLS, winding_solid
+
+    fixed = mesh.copy()
+    trimesh.repair.fix_winding(fixed)  # one orientation per connected piece, as the winding number needs
+    _, counts = np.unique(fixed.edges_sorted, axis=0, return_counts=True)
+    flaws = [f"{n} {what}" for n, what in ((int((counts == 1).sum()), "boundary edges"),
+                                           (int((counts > 2).sum()), "edges shared by 3+ faces")) if n]
+    what = ", ".join(flaws) or "not watertight"
+    log.info("%s: winding numbers of %d triangles at up to %d points", path, len(fixed.faces), WINDING_CELLS**3)
+    try:
+        solid, median = winding_solid(Mesh(np.asarray(fixed.vertices, dtype=np.float64),
+                                           np.asarray(fixed.faces, dtype=np.int64)))
+    except InputError as exc:
+        raise InputError(f"{path} is not a closed solid ({what}), and {exc}") from None
+    log.warning("%s is not a closed solid (%s): voxelized by generalized winding number (%d cells along its "
+                "longest side, median winding number %.2f inside)", path, what, WINDING_CELLS, median)
+    return solid
 
 
 def write_mesh(path: str | Path, mesh: Mesh) -> None:
@@ -189,12 +218,19 @@ class TargetSample:
     mesh: Mesh
     label: int
     source: str
+    density: float
+    """Material density, kg/m^3: physical[0] (mass_kg) is density x the mesh's volume. The simulator weighs
+    the part with it, so its mass and inertia are the physical vector's."""
 
 
 def read_target(path: str | Path, index: int) -> TargetSample:
-    """Sample ``index`` of a target dataset, with its exact mesh rebuilt in the target frame."""
+    """Sample ``index`` of a target dataset, with its exact mesh rebuilt in the target frame.
+
+    A generated part's density is the dataset's (all its parts share it); an imported part's is its
+    mass over its mesh's volume, since each import may name its own (``--density``, ``--mass``)."""
     from .dataset import open_dataset
     from .targets import part_mesh
+    from .voxels import mass_properties
 
     with open_dataset(path, "targets", ("samples/voxels", "samples/physical", "parts/class_id")) as f:
         n = f["samples/voxels"].shape[0]
@@ -209,13 +245,20 @@ def read_target(path: str | Path, index: int) -> TargetSample:
                 mesh = part_mesh(cls, f["parts/params"][p], float(f["parts/stock_edge"][p]))
             else:
                 mesh = Mesh(f[f"meshes/{p}/vertices"][()], f[f"meshes/{p}/faces"][()])
+            mesh = mesh.transformed(transform)
+            physical = f["samples/physical"][index]
+            if cls >= 0 and "density" in f.attrs:
+                density = float(f.attrs["density"])
+            else:
+                density = float(physical[0]) / mass_properties(mesh, 1.0).volume  # physical[0]: mass_kg
             return TargetSample(
                 voxels=f["samples/voxels"][index].astype(bool),
-                physical=f["samples/physical"][index],
+                physical=physical,
                 environment=f["samples/environment"][index],
-                mesh=mesh.transformed(transform),
+                mesh=mesh,
                 label=int(f["samples/label"][index]),
                 source=f"{path}:{index}",
+                density=density,
             )
         except (OSError, KeyError) as exc:
             raise InputError(f"{path} is damaged or truncated ({exc.__class__.__name__}): regenerate it") from None
