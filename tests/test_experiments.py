@@ -336,29 +336,40 @@ def test_grasp_aware_weights_carry_the_head_and_its_bank(files):
     assert ae1.config.latent == g.ae1.config.latent
 
 
-def test_learnt_start_is_the_best_scored_free_bank_grasp(world, files):
+def test_learnt_start_is_the_best_expected_score_among_free_proposals_and_bank(world):
+    from grammargrasp.experiments import START_NEIGHBOURS, encode_task, start_neighbourhood, start_proposals
     from grammargrasp.explore import finalize_poses
 
     task = Task(0, 0)
-    s = world.target(0)
+    s, tip, ev = world.target(0), world.fingertip(0), world.evaluator(Task(0, 0))
     pose = world.learnt_start(task)
-    poses, _, scores = world.grammarizer.start_candidates(
-        s.voxels[None].astype(np.uint8), s.physical[None], s.environment[None],
-        world.fingertip(0).voxels(16)[None].astype(np.uint8))
-    ranked = finalize_poses(poses.astype(np.float64), 0.2)[np.argsort(-scores, kind="stable")]
-    free = ~world.evaluator(task).starts_in_collision(ranked)
-    assert free.any()
-    np.testing.assert_allclose(pose, ranked[np.argmax(free)], atol=1e-9)  # the best whose hand starts free
+    proposals = start_proposals(s, collides=ev.starts_in_collision)
+    assert 0 < len(proposals) <= 64
+    np.testing.assert_array_equal(proposals, start_proposals(s, collides=ev.starts_in_collision))  # deterministic
+    placed, _, _ = world.grammarizer.start_candidates(s.voxels[None].astype(np.uint8), s.physical[None],
+                                                      s.environment[None], tip.voxels(16)[None].astype(np.uint8))
     bank = world.grammarizer.head.bank.numpy()
-    np.testing.assert_allclose(poses[:, :3] - s.physical[1:4], bank[:, :3], atol=1e-6)  # offsets from the COM
+    np.testing.assert_allclose(placed[:, :3] - s.physical[1:4], bank[:, :3], atol=1e-6)  # offsets from the COM
+    pool = np.concatenate([proposals, finalize_poses(placed.astype(np.float64), 0.2)])
+    _, z_t, z_g = encode_task(world.grammarizer, s, tip, s.environment, world.start_pose(task))
+    near = start_neighbourhood(pool)
+    assert near.shape == (len(pool), START_NEIGHBOURS, 7)
+    expected = world.grammarizer.pose_scores(z_t[None], z_g[None], near.reshape(-1, 7)).reshape(len(pool), -1)
+    ranked = pool[np.argsort(-expected.mean(axis=1), kind="stable")]
+    free = ~ev.starts_in_collision(ranked)
+    assert free.any()
+    np.testing.assert_allclose(pose, ranked[np.argmax(free)], atol=1e-6)  # the best whose hand starts free
     learned = world.learned_start_pose_space(task).to_poses(np.array([[0, 0, 0, 1.0, 0, 0, 0]])).poses[0]
     np.testing.assert_allclose(learned, pose, atol=1e-9)  # pose-learned-start starts exactly there
 
 
 def test_screened_space_keeps_the_best_scored_candidates(world):
     task = Task(1, 1)
-    screened, plain = world.latent_space(task), world.latent_space(task, screened=False)
+    screened, plain = world.latent_space(task, screen="every"), world.latent_space(task, screen="none")
+    first = world.latent_space(task)  # the default: the first batch of each phase screened
     assert screened.oversample == 4 and plain.oversample == 1 and plain.screen is None
+    assert first.screens(0) and not first.screens(1) and screened.screens(7) and not plain.screens(0)
+    np.testing.assert_array_equal(first.z_c, plain.z_c)
     pool = np.random.default_rng(0).normal(0, screened.config.std, (12, screened.dim))
     keep = screened.select(pool, 3)
     scores = screened.screen(screened.z_c[None] + pool)

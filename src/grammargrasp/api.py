@@ -37,7 +37,7 @@ def grasp(target: TargetSample | str, fingertip: Fingertip | str, pose: np.ndarr
 
     sample = target_sample(target) if isinstance(target, str) else target
     env = environment or Environment.from_vector(sample.environment)
-    part = SimTarget(sample.mesh, friction=float(sample.physical[7]), name=sample.source)
+    part = SimTarget.from_sample(sample, name=sample.source)
     if render is not None:
         from .sim.render import render_episode
 

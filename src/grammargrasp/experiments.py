@@ -5,7 +5,7 @@ loads each task's true geometry once, runs its grasps in MuJoCo under the enviro
 the target sample, and encodes it through the Grammarizer for the latent agent. The pose agents
 start from a hand-coded prior pose, a top-down grasp through the part's centre of mass (known from
 the physical vector). With grasp-aware weights (a grasp-quality head) the latent agent starts from
-the *learnt start*, the best-scored of the head's bank of training grasps placed on the pair
+the *learnt start*, the head's best-scored grasp proposal on the pair's exact mesh
 (:func:`learnt_start`, no episode run), explores a perturbation of ``z_C = E(target, fingertip, start)``
 and executes the head-screened candidates; ``pose-learned-start`` is the pose agent from that same
 start. Without a head every agent starts from the top-down prior.
@@ -17,7 +17,7 @@ import json
 import logging
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -157,14 +157,16 @@ class TaskWorld:
                                             self.target(task.target).environment, self.latent_start(task))
         return self._codes[task]
 
-    def latent_space(self, task: Task, screened: bool = True) -> LatentSpace:
-        """The task's latent space (anchored, spread matched; head-screened when the weights have a head and
-        ``screened``), built once: anchoring costs ~0.4 s a task."""
-        key = (task, bool(screened))
-        if key not in self._spaces:
-            self._spaces[key] = latent_space(self.grammarizer, *self.encode(task), self.latent_start(task),
-                                             screened=screened)
-        return self._spaces[key]
+    def latent_space(self, task: Task, screen: str = "first") -> LatentSpace:
+        """The task's latent space (anchored, spread matched; head-screened per ``screen``, a key of
+        :data:`SCREEN_BATCHES`, when the weights have a head), built once: anchoring costs ~0.4 s a task."""
+        if (task, "none") not in self._spaces:
+            self._spaces[(task, "none")] = latent_space(self.grammarizer, *self.encode(task), self.latent_start(task),
+                                                        screen="none")
+        if (task, screen) not in self._spaces:
+            self._spaces[(task, screen)] = screened_space(self.grammarizer, self._spaces[(task, "none")],
+                                                          *self.encode(task)[1:], screen)
+        return self._spaces[(task, screen)]
 
     def learned_start_pose_space(self, task: Task) -> ReanchoredPoseSpace:
         """The pose agent re-anchored on the learnt start (``pose-learned-start``): the latent agent's start
@@ -211,45 +213,84 @@ def encode_task(grammarizer, sample: TargetSample, fingertip: Fingertip, environ
 SCREEN_OVERSAMPLE = 4
 """Candidates the screened latent agent draws per executed episode (the head keeps the best quarter)."""
 
+SCREEN_BATCHES = {"first": 1, "every": None, "none": 0}
+"""Screening modes of the latent agents: batches screened at the start of each phase (None = all)."""
+
+START_PROPOSALS = 64
+"""Grasp proposals on the part's exact mesh that the head ranks for the learnt start."""
+
+def start_proposals(sample: TargetSample, n: int = START_PROPOSALS,
+                    collides: Callable[[np.ndarray], np.ndarray] | None = None, seed: int = 0) -> np.ndarray:
+    """(m, 7) grasp proposals for the learnt start, m <= n: the grasp dataset's antipodal and top-down
+    samplers (:func:`grasps.sampler.propose` at its 5:3 mix, no random negatives) on the part's exact mesh,
+    with ``collides`` screening each proposal's approach variants. Deterministic: one seed per call, so a
+    pair always gets the same proposals."""
+    from .grasps.sampler import SamplerConfig, propose
+
+    cfg = SamplerConfig(mix=(0.5, 0.3, 0.0))
+    poses, _ = propose(sample.mesh, sample.physical[1:4], n, np.random.default_rng(seed), cfg, collides=collides)
+    return finalize_poses(np.asarray(poses, dtype=np.float64), PoseSpaceConfig().workspace)
+
 
 def learnt_start(grammarizer, sample: TargetSample, fingertip: Fingertip, environment: np.ndarray,
-                 collides: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[np.ndarray, float]:
-    """(pose (7,), score): the best-scored of the grasp head's bank of training grasps placed on this pair
-    (offsets from their part's centre of mass, added to this part's). Learnt, and no episode is run.
+                 collides: Callable[[np.ndarray], np.ndarray] | None = None,
+                 proposals: int = START_PROPOSALS, bank: bool = True) -> tuple[np.ndarray, float]:
+    """(pose (7,), score): the grasp head's best-scored candidate for this pair; no episode is run.
 
-    ``collides`` ((B, 7) poses -> (B,) bool, the simulator's start-collision check: geometry only, no
-    physics step) skips candidates whose open hand would start inside the part or the table: those fail
-    at once whatever the search does around them, and the head cannot see the exact mesh.
+    The candidates are :func:`start_proposals` (geometric grasp proposals on the exact mesh, the kind the
+    head was trained to rank) followed by the head's bank of training grasps placed on the pair (offsets
+    from their part's centre of mass added to this part's). Each is scored by the head on
+    ``z_C = E(z_T, F_G, f_FC(pose))`` with the pair's true encodings, and the best whose open hand does not
+    start inside the part or the table wins: ``collides`` ((B, 7) poses -> (B,) bool, the simulator's
+    start-collision check: geometry only, no physics step) removes those, which fail at once whatever
+    the search does around them, and which the head cannot see on a 16^3 grid.
     """
     n_t, n_g = grammarizer.ae1.config.grid_n, grammarizer.ae2.config.grid_n
     if sample.voxels.shape[0] != n_t:
         raise InputError(f"the weights are for a {n_t}^3 target grid, the part is voxelized at "
                          f"{sample.voxels.shape[0]}^3: import it with --grid {n_t}")
-    poses, _, scores = grammarizer.start_candidates(
-        sample.voxels[None].astype(np.uint8), sample.physical[None], np.asarray(environment)[None],
-        fingertip.voxels(n_g)[None].astype(np.uint8))
-    ranked = finalize_poses(np.asarray(poses, dtype=np.float64), PoseSpaceConfig().workspace)
-    order = np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable")  # best first, ties by bank order
+    tip = fingertip.voxels(n_g)[None].astype(np.uint8)
+    pool = [start_proposals(sample, proposals, collides)] if proposals > 0 else []
+    if bank:
+        placed, _, _ = grammarizer.start_candidates(sample.voxels[None].astype(np.uint8), sample.physical[None],
+                                                    np.asarray(environment)[None], tip)
+        pool.append(finalize_poses(np.asarray(placed, dtype=np.float64), PoseSpaceConfig().workspace))
+    pool = np.concatenate(pool)
+    _, z_t, z_g = encode_task(grammarizer, sample, fingertip, environment, start_pose(sample))
+    scores = np.asarray(grammarizer.pose_scores(z_t[None], z_g[None], pool), dtype=np.float64)
+    order = np.argsort(-scores, kind="stable")  # best first, ties by pool order
     i = int(order[0])
     if collides is not None:
         for start in range(0, len(order), 64):  # checked in blocks, best first; the first free one wins
             block = order[start : start + 64]
-            free = ~np.asarray(collides(ranked[block]), dtype=bool)
+            free = ~np.asarray(collides(pool[block]), dtype=bool)
             if free.any():
                 i = int(block[np.argmax(free)])
                 break
-    return ranked[i], float(scores[i])
+    return pool[i], float(scores[i])
 
 
 def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray, p0: np.ndarray,
-                 screened: bool = True) -> LatentSpace:
+                 screen: str = "first") -> LatentSpace:
     """The latent agent's space: anchored to decode to p0, with exploration matched to the pose agent's,
-    and head-screened (:data:`SCREEN_OVERSAMPLE`) when the weights have a grasp head and ``screened``."""
+    and head-screened (:data:`SCREEN_OVERSAMPLE`, ``screen`` a key of :data:`SCREEN_BATCHES`) when the
+    weights have a grasp head."""
     z_c = pose_anchor(grammarizer, z_c, p0)
     decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
-    screen = grammarizer_screen(grammarizer, z_t, z_g) if screened and grammarizer.grasp_aware else None
-    return LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched_latent_std(
-        decode, z_c)), screen=screen, oversample=SCREEN_OVERSAMPLE if screen is not None else 1)
+    space = LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched_latent_std(
+        decode, z_c)))
+    return screened_space(grammarizer, space, z_t, z_g, screen)
+
+
+def screened_space(grammarizer, space: LatentSpace, z_t: np.ndarray, z_g: np.ndarray, screen: str) -> LatentSpace:
+    """``space`` with the head's screen of the pair (z_t, z_g) per ``screen`` (first, every or none: the
+    batches screened, :data:`SCREEN_BATCHES`); unchanged without a head or with ``none``."""
+    if screen not in SCREEN_BATCHES:
+        raise InputError(f"unknown screen {screen!r}: choose one of {', '.join(SCREEN_BATCHES)}")
+    if not grammarizer.grasp_aware or SCREEN_BATCHES[screen] == 0:
+        return space
+    return replace(space, screen=grammarizer_screen(grammarizer, z_t, z_g), oversample=SCREEN_OVERSAMPLE,
+                   screen_batches=SCREEN_BATCHES[screen])
 
 
 def pose_anchor(grammarizer, z_c: np.ndarray, p0: np.ndarray, steps: int = 300, lr: float = 0.05) -> np.ndarray:
@@ -356,7 +397,8 @@ def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Gener
 
 AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent": lambda world: world.latent_space,
-    "latent-no-screen": lambda world: lambda task: world.latent_space(task, screened=False),
+    "latent-screened": lambda world: lambda task: world.latent_space(task, screen="every"),
+    "latent-no-screen": lambda world: lambda task: world.latent_space(task, screen="none"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -364,9 +406,9 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 """Agents by name: ``AGENTS[name](world)`` is the agent's task -> search space. One entry adds an agent.
 
 - ``latent``: PoWER over a perturbation of AE3's z_C, re-encoded (re-anchored) at a change; with
-  grasp-aware weights from the learnt start, executing the head-screened candidates;
-- ``latent-no-screen``: the same from the learnt start, without the screen (the head used for the start
-  only);
+  grasp-aware weights from the learnt start, the first batch of each phase head-screened;
+- ``latent-screened``: the same with every batch head-screened;
+- ``latent-no-screen``: the same without the screen (the head used for the start only);
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to

@@ -207,7 +207,7 @@ class GraspEnv(gym.Env):
         sample = self._targets.fixed if ti is None else read_target(self._targets.path, ti)
         tip = self._tips.fixed if gi is None else load_fingertip(self._tips.path, gi)
         env = self.environment or Environment.from_vector(sample.environment)
-        scene = Scene(SimTarget(sample.mesh, friction=float(sample.physical[7]), name=sample.source), tip, env)
+        scene = Scene(SimTarget.from_sample(sample, name=sample.source), tip, env)
         prior = start_pose(sample)
         g = self.grammarizer
         if g is None:
@@ -223,7 +223,7 @@ class GraspEnv(gym.Env):
                                  for p in poses], dtype=bool)
 
             prior = learnt_start(g, sample, tip, env.vector, collides)[0]
-        space = latent_space(g, *encode_task(g, sample, tip, env.vector, prior), prior, screened=False)
+        space = latent_space(g, *encode_task(g, sample, tip, env.vector, prior), prior, screen="none")
         return _Task((ti, gi), scene, prior, space, space.z_c.astype(np.float32),
                      scale=self.config.latent_range * space.config.std)
 

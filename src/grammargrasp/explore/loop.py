@@ -212,7 +212,7 @@ def run(objective: Objective, space: SearchSpace, explorer: Explorer, budget: in
         mean, std = as_float_list(explorer.mean), as_float_list(explorer.std)
         params = explorer.ask(rng)  # (N, dim)
         k = getattr(space, "oversample", 1)
-        if k > 1:  # a screened space: draw k batches, execute the best-scored (costs no episode)
+        if k > 1 and space.screens(batch):  # a screened batch: draw k batches, execute the best-scored (no episode)
             pool = np.vstack([params, *(explorer.ask(rng) for _ in range(k - 1))])
             params = pool[space.select(pool, len(params))]
         sample = space.to_poses(params[:n])
