@@ -336,8 +336,8 @@ def test_grasp_aware_weights_carry_the_head_and_its_bank(files):
     assert ae1.config.latent == g.ae1.config.latent
 
 
-def test_learnt_start_is_the_best_expected_score_among_free_proposals_and_bank(world):
-    from grammargrasp.experiments import START_NEIGHBOURS, encode_task, start_neighbourhood, start_proposals
+def test_learnt_start_is_the_best_scored_free_candidate_of_proposals_and_bank(world):
+    from grammargrasp.experiments import encode_task, start_proposals
     from grammargrasp.explore import finalize_poses
 
     task = Task(0, 0)
@@ -352,10 +352,8 @@ def test_learnt_start_is_the_best_expected_score_among_free_proposals_and_bank(w
     np.testing.assert_allclose(placed[:, :3] - s.physical[1:4], bank[:, :3], atol=1e-6)  # offsets from the COM
     pool = np.concatenate([proposals, finalize_poses(placed.astype(np.float64), 0.2)])
     _, z_t, z_g = encode_task(world.grammarizer, s, tip, s.environment, world.start_pose(task))
-    near = start_neighbourhood(pool)
-    assert near.shape == (len(pool), START_NEIGHBOURS, 7)
-    expected = world.grammarizer.pose_scores(z_t[None], z_g[None], near.reshape(-1, 7)).reshape(len(pool), -1)
-    ranked = pool[np.argsort(-expected.mean(axis=1), kind="stable")]
+    scores = world.grammarizer.pose_scores(z_t[None], z_g[None], pool)
+    ranked = pool[np.argsort(-scores, kind="stable")]
     free = ~ev.starts_in_collision(ranked)
     assert free.any()
     np.testing.assert_allclose(pose, ranked[np.argmax(free)], atol=1e-6)  # the best whose hand starts free
@@ -458,3 +456,37 @@ def test_adapt_report_merges_runs_of_other_agents_on_the_same_pairs(files, tmp_p
     other = run_cli("adapt", "--report", str(tmp_path / "p" / "records.jsonl"), str(tmp_path / "o" / "records.jsonl"),
                     "--out", str(tmp_path / "x"))
     assert other.returncode == 2 and "budget" in other.stderr
+
+
+def test_stage_clock_keeps_the_seconds_of_a_killed_stage(tmp_path):
+    """A stage killed with SIGKILL and rerun reports the seconds of both runs; a done stage is skipped."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from grammargrasp.commands.reproduce import StageClock
+
+    child = (f"import time; from pathlib import Path; from grammargrasp.commands.reproduce import StageClock; "
+             f"StageClock(Path({str(tmp_path)!r}), every=0.1).run('slow', lambda: time.sleep(60))")
+    proc = subprocess.Popen([sys.executable, "-c", child])
+    clock_file = tmp_path / "stage_clock.json"
+    deadline = time.time() + 60
+    def spent_so_far() -> float:
+        return json.loads(clock_file.read_text()).get("slow", 0.0) if clock_file.exists() else 0.0
+
+    while time.time() < deadline and spent_so_far() <= 0.5:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    spent = json.loads(clock_file.read_text())["slow"]
+    assert spent > 0.5 and not (tmp_path / "stage_times.json").exists()
+    clock = StageClock(tmp_path, every=0.1)
+    clock.run("slow", lambda: time.sleep(0.2))
+    assert clock.times["slow"] >= spent + 0.2
+    assert json.loads((tmp_path / "stage_times.json").read_text())["slow"] == clock.times["slow"]
+    assert json.loads(clock_file.read_text()) == {}  # nothing partial is left
+    ran = []
+    StageClock(tmp_path).run("slow", lambda: ran.append(1))
+    assert ran == []  # done before: not run again

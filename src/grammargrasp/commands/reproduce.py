@@ -60,6 +60,60 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_reproduce)
 
 
+class _Heartbeat:
+    """Calls ``beat`` every ``every`` seconds on a daemon thread until :meth:`stop` (then once more)."""
+
+    def __init__(self, beat, every: float = 30.0) -> None:
+        import threading
+
+        self._beat, self._stop = beat, threading.Event()
+        self._thread = threading.Thread(target=self._loop, args=(every,), daemon=True, name="stage-clock")
+        self._thread.start()
+
+    def _loop(self, every: float) -> None:
+        while not self._stop.wait(every):
+            self._beat()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+class StageClock:
+    """Runs named stages once each and keeps their wall times in ``OUT/stage_times.json``.
+
+    A stage that was killed before it finished is rerun (and resumes its own work); the seconds it had
+    already spent are kept by a heartbeat in ``OUT/stage_clock.json`` (every ``every`` seconds) and
+    added to its time, so a reproduction resumed over several sessions reports its whole measured time.
+    """
+
+    def __init__(self, out: Path, every: float = 30.0) -> None:
+        self.times_file, self.clock_file, self.every = out / "stage_times.json", out / "stage_clock.json", every
+        self.times = json.loads(self.times_file.read_text()) if self.times_file.exists() else {}
+        self.spent = json.loads(self.clock_file.read_text()) if self.clock_file.exists() else {}
+
+    def run(self, name: str, fn) -> None:
+        from ..report import write_text
+
+        if name in self.times:
+            print(f"[{name}] done before ({self.times[name]:.0f} s)")
+            return
+        before = float(self.spent.get(name, 0.0))
+        print(f"[{name}] ..." + (f" (resumed; {before:.0f} s spent in earlier runs)" if before else ""), flush=True)
+        t0 = time.perf_counter()
+        beat = _Heartbeat(lambda: write_text(self.clock_file, json.dumps(
+            {**self.spent, name: before + time.perf_counter() - t0}, indent=1)), self.every)
+        try:
+            fn()
+        finally:
+            beat.stop()
+        self.times[name] = before + time.perf_counter() - t0
+        write_text(self.times_file, json.dumps(self.times, indent=1))
+        self.spent.pop(name, None)
+        write_text(self.clock_file, json.dumps(self.spent, indent=1))
+        print(f"[{name}] {self.times[name]:.0f} s", flush=True)
+
+
 def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backend: str | None = None,
               address: str | None = None) -> Path:
     """Run (or resume) every stage into ``out`` and write ``out/report.md``; returns its path."""
@@ -74,19 +128,8 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
 
     s = SCALES[scale_name]
     out.mkdir(parents=True, exist_ok=True)
-    times_file = out / "stage_times.json"
-    times = json.loads(times_file.read_text()) if times_file.exists() else {}
-
-    def stage(name: str, fn) -> None:
-        if name in times:
-            print(f"[{name}] done before ({times[name]:.0f} s)")
-            return
-        print(f"[{name}] ...", flush=True)
-        t0 = time.perf_counter()
-        fn()
-        times[name] = time.perf_counter() - t0
-        write_text(times_file, json.dumps(times, indent=1))
-        print(f"[{name}] {times[name]:.0f} s", flush=True)
+    clock = StageClock(out)
+    times, stage = clock.times, clock.run
 
     targets, tips = out / "targets.h5", out / "fingertips.h5"
     parts = max(24, round(s.samples * 24 / 140))
