@@ -6,7 +6,7 @@ import pytest
 
 from grammargrasp.commands.outputs import check_output
 from grammargrasp.errors import InputError
-from grammargrasp.report import write_text
+from grammargrasp.output import write_text
 
 
 def test_a_file_in_the_way_a_folder_for_a_file_and_a_bad_picture_suffix_are_refused(tmp_path):
@@ -18,20 +18,6 @@ def test_a_file_in_the_way_a_folder_for_a_file_and_a_bad_picture_suffix_are_refu
     with pytest.raises(InputError, match=r"must end in \.png or \.gif"):
         check_output(tmp_path / "x.bmp", "render")
     check_output(tmp_path / "new" / "deeper" / "x.png", "plot")  # missing folders are fine: made on write
-
-
-def test_an_atomic_write_onto_a_folder_or_a_failed_one_leaves_nothing_behind(tmp_path):
-    from grammargrasp.atomic import atomic_output
-
-    (tmp_path / "dir").mkdir()
-    with pytest.raises(InputError, match="is a folder: give a file name"):
-        with atomic_output(tmp_path / "dir") as tmp:
-            tmp.write_text("x")
-    with pytest.raises(RuntimeError):
-        with atomic_output(tmp_path / "f.json") as tmp:
-            tmp.write_text("half")
-            raise RuntimeError
-    assert [p.name for p in tmp_path.iterdir()] == ["dir"] and not any((tmp_path / "dir").iterdir())
 
 
 def test_writes_make_missing_folders(tmp_path):

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_output
 from .errors import InputError
 from .experiments import AGENTS, DEFAULT_AGENTS, Task, TaskWorld, feasible_pairs, make_agents
 from .explore import AdaptConfig, ChangePair
+from .output import config_json, write_json
 from .runfolder import check_same_settings
 
 SPLITS = ("test", "val", "train", "all")
@@ -187,7 +187,7 @@ def select_pairs(world: TaskWorld, config: AdaptExperiment, out: Path, training:
     """The experiment's change pairs: read from OUT/pairs.json, or drawn from the split's pools and kept there.
     A folder that holds an experiment with other settings is refused, naming the settings that differ."""
     pairs_file = out / "pairs.json"
-    settings = {**_asdict(config), "targets": world.targets_path, "fingertips": world.fingertips_path,
+    settings = {**config_json(config), "targets": world.targets_path, "fingertips": world.fingertips_path,
                 "weights": weights_id}
     if pairs_file.exists():
         saved = json.loads(pairs_file.read_text())
@@ -198,11 +198,10 @@ def select_pairs(world: TaskWorld, config: AdaptExperiment, out: Path, training:
     rng = np.random.default_rng(np.random.SeedSequence(config.seed))
     pairs = [p for kind in config.kinds for p in feasible_pairs(world, kind, config.pairs_per_kind, rng, pool_t,
                                                                  pool_g, config.presearch)]
-    with atomic_output(pairs_file) as tmp:
-        tmp.write_text(json.dumps({"settings": settings, "pools": {"targets": len(pool_t), "fingertips": len(pool_g)},
-                                   "pairs": [{"name": p.name, "kind": p.kind, "before": [p.before.target,
-                                              p.before.fingertip], "after": [p.after.target, p.after.fingertip]}
-                                             for p in pairs]}, indent=1, sort_keys=True))
+    write_json(pairs_file, {"settings": settings, "pools": {"targets": len(pool_t), "fingertips": len(pool_g)},
+                            "pairs": [{"name": p.name, "kind": p.kind, "before": [p.before.target, p.before.fingertip],
+                                       "after": [p.after.target, p.after.fingertip]} for p in pairs]},
+               indent=1, sort_keys=True)
     return pairs
 
 
@@ -255,12 +254,6 @@ def run_experiment(spec: WorldSpec, config: AdaptExperiment, out: Path, training
     records = [done[j.key] for j in jobs]
     write_records(records_file, records)
     return records
-
-
-def _asdict(config) -> dict:
-    import dataclasses
-
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +21,6 @@ from safetensors import safe_open
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
-from . import __version__
 from .errors import InputError
 from .models import (
     FingertipAE,
@@ -35,28 +33,10 @@ from .models import (
     TargetAE,
     TargetAEConfig,
 )
+from .output import library_versions, write_bytes, write_json
 
 FORMAT_VERSION = 1
 KINDS = ("ae1", "ae2", "ae3")
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def write_json(path: Path, obj: Any) -> None:
-    """Atomically write ``obj`` as indented JSON."""
-    _atomic_write(Path(path), (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
-
-
-def versions() -> dict[str, str]:
-    return {"grammargrasp": __version__, "torch": torch.__version__, "numpy": np.__version__}
 
 
 def build_model(kind: str, architecture: dict) -> torch.nn.Module:
@@ -114,7 +94,7 @@ def save_model(path: str | Path, kind: str, model: torch.nn.Module, info: dict) 
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     meta = {"format_version": str(FORMAT_VERSION), "kind": kind, "architecture": json.dumps(arch, sort_keys=True)}
     data = st_save(tensors, metadata=meta)
-    _atomic_write(weights, data)
+    write_bytes(weights, data)
     write_json(sidecar, {
         **info,
         "format_version": FORMAT_VERSION,
@@ -123,8 +103,8 @@ def save_model(path: str | Path, kind: str, model: torch.nn.Module, info: dict) 
         "grid_n": grid_of(kind, arch),
         "weights_file": weights.name,
         "weights_sha256": hashlib.sha256(data).hexdigest(),
-        "versions": versions(),
-    })
+        "versions": library_versions(),
+    }, indent=2, sort_keys=True, newline=True)
     return weights
 
 
@@ -218,7 +198,7 @@ def save_training_state(
         "param_groups": opt["param_groups"],
         "numpy_rng": np_gen.bit_generator.state,
     }
-    _atomic_write(Path(path), st_save(tensors, metadata={"state": json.dumps(state)}))
+    write_bytes(path, st_save(tensors, metadata={"state": json.dumps(state)}))
 
 
 def load_training_state(

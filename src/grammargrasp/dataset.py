@@ -4,8 +4,8 @@ A dataset is made of ``n_units`` units (a target part, a fingertip design) that 
 seed ``SeedSequence(seed, spawn_key=(unit,))``, so the result does not depend on the number of
 workers or on where a run was interrupted. Units are computed in chunks by worker processes; each
 finished chunk is saved atomically as ``OUT.partial/chunk_NNNNNN.npz``. When every chunk exists they
-are assembled in order into ``OUT.tmp`` and renamed to ``OUT``; a killed run resumes from the chunks
-on disk and the partial folder is removed at the end. See docs/formats.md.
+are assembled in order into a temporary sibling that is renamed to ``OUT`` (:mod:`.output`); a killed
+run resumes from the chunks on disk and the partial folder is removed at the end. See docs/formats.md.
 """
 
 from __future__ import annotations
@@ -13,10 +13,8 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import os
 import shutil
 import signal
-import subprocess
 import threading
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -25,9 +23,8 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
-from . import __version__
-from .atomic import atomic_output
 from .errors import InputError
+from .output import atomic_output, git_revision, library_versions, write_json
 from .parallel import check_backend, map_unordered
 from .runfolder import check_same_settings
 
@@ -42,39 +39,13 @@ def unit_rng(seed: int, unit: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(unit,)))
 
 
-def library_versions() -> dict[str, str]:
-    """Versions of the package and of the libraries whose behaviour shapes the data."""
-    from importlib.metadata import version
-
-    out = {"grammargrasp": __version__, "numpy": np.__version__, "h5py": h5py.__version__}
-    for name in ("manifold3d", "trimesh", "mujoco", "torch"):
-        try:
-            out[name] = version(name)
-        except Exception:  # noqa: BLE001  (an optional library that is absent)
-            out[name] = "absent"
-    return out
-
-
-def git_revision() -> str:
-    """The git commit of the source tree, or ``"unknown"`` outside a checkout."""
-    try:
-        here = Path(__file__).resolve().parent
-        rev = subprocess.run(
-            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
-        )
-        return rev.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def _chunk_path(partial: Path, index: int) -> Path:
     return partial / f"chunk_{index:06d}.npz"
 
 
 def _save_chunk(partial: Path, index: int, arrays: Mapping[str, np.ndarray]) -> None:
-    tmp = partial / f".chunk_{index:06d}.tmp.npz"
-    np.savez(tmp, **{k.replace("/", "__"): v for k, v in arrays.items()})
-    os.replace(tmp, _chunk_path(partial, index))
+    with atomic_output(_chunk_path(partial, index)) as tmp:
+        np.savez(tmp, **{k.replace("/", "__"): v for k, v in arrays.items()})
 
 
 def _load_chunk(path: Path) -> dict[str, np.ndarray]:
@@ -135,9 +106,7 @@ def generate(
         log.info("resuming from %s", partial)
     else:
         partial.mkdir()
-        tmp = manifest_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(manifest, indent=1))
-        os.replace(tmp, manifest_path)
+        write_json(manifest_path, manifest, indent=1)
 
     spans = [(i, s, min(s + chunk_size, n_units)) for i, s in enumerate(range(0, n_units, chunk_size))]
     todo = [(chunk_fn, config, i, a, b, seed) for i, a, b in spans if not _chunk_path(partial, i).exists()]
@@ -208,7 +177,7 @@ def write_attrs(f: h5py.File, kind: str, config: dict, seed: int, attrs: Mapping
     f.attrs["config"] = json.dumps(config, sort_keys=True)
     f.attrs["seed"] = seed
     f.attrs["versions"] = json.dumps(library_versions(), sort_keys=True)
-    f.attrs["git_revision"] = git_revision()
+    f.attrs["git_revision"] = git_revision() or "unknown"  # an HDF5 attribute cannot be None
     for k, v in attrs.items():
         f.attrs[k] = json.dumps(v) if isinstance(v, list | dict) else v
 

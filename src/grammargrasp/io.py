@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_output
 from .errors import InputError
+from .output import write_bytes
 from .voxels import Mesh
 
 log = logging.getLogger(__name__)
@@ -44,7 +44,7 @@ def write_binvox(path: str | Path, voxels: np.ndarray, translate=(0.0, 0.0, 0.0)
             ln -= k
     header = (f"#binvox 1\ndim {n} {n} {n}\ntranslate {translate[0]:.9g} {translate[1]:.9g} {translate[2]:.9g}\n"
               f"scale {scale:.9g}\ndata\n").encode()
-    _atomic_write(Path(path), header + bytes(out))
+    write_bytes(path, header + bytes(out))
 
 
 def read_binvox(path: str | Path) -> tuple[np.ndarray, np.ndarray, float]:
@@ -197,12 +197,7 @@ def write_mesh(path: str | Path, mesh: Mesh) -> None:
 
     path = Path(path)
     data = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(file_type=path.suffix[1:].lower())
-    _atomic_write(path, data if isinstance(data, bytes) else data.encode())
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    with atomic_output(path) as tmp:
-        tmp.write_bytes(data)
+    write_bytes(path, data if isinstance(data, bytes) else data.encode())
 
 
 # --- target samples ----------------------------------------------------------------------------

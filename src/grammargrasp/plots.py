@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
-from .atomic import atomic_output  # noqa: E402
+from .output import save_figure  # noqa: E402
 from .voxels import Mesh  # noqa: E402
 
 
@@ -49,16 +49,6 @@ def _frame(ax, extent: float) -> None:
     ax.tick_params(labelsize=5)
 
 
-def save(fig, out: str | Path) -> Path:
-    out = Path(out)
-    try:
-        with atomic_output(out) as tmp:
-            fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    finally:
-        plt.close(fig)
-    return out
-
-
 def samples_figure(items: Sequence[tuple[str, np.ndarray, Mesh]], extent: float, out: str | Path) -> Path:
     """One row per item: its voxels beside its exact mesh."""
     fig = plt.figure(figsize=(6.4, 3.4 * len(items)))
@@ -70,7 +60,7 @@ def samples_figure(items: Sequence[tuple[str, np.ndarray, Mesh]], extent: float,
         b = fig.add_subplot(len(items), 2, 2 * r + 2, projection="3d")
         draw_mesh(b, mesh, extent)
         b.set_title(f"{title}: exact mesh", fontsize=8)
-    return save(fig, out)
+    return save_figure(fig, out, bbox_inches="tight")
 
 
 def gallery_figure(items: Sequence[tuple[str, np.ndarray | None, Mesh | None]], extent: float,
@@ -86,4 +76,4 @@ def gallery_figure(items: Sequence[tuple[str, np.ndarray | None, Mesh | None]], 
             draw_mesh(ax, mesh, extent)
         ax.set_title(title.replace("_", " "), fontsize=7)
         ax.set_axis_off()
-    return save(fig, out)
+    return save_figure(fig, out, bbox_inches="tight")

@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
-
-from .atomic import atomic_output
 
 PAPER = {"ae1_accuracy": 90.52, "ae2_accuracy": 85.23, "ae3_accuracy": 71.16, "rl_improvement": 35.8}
 
@@ -73,24 +69,3 @@ def table_one(ae: dict, summary: dict | None) -> str:
             f"{imp.get('pairs', 0)} change pairs | restricted mean episodes to 80% after a change, latent vs pose "
             "(positive: faster) |"]
     return "\n".join(rows)
-
-
-def _finite(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-def strict_json(obj) -> str:
-    """JSON that strict parsers accept: NaN and infinities (undefined or unreached figures) become null."""
-    return json.dumps(_finite(obj), indent=2, sort_keys=True, allow_nan=False)
-
-
-def write_text(path: str | Path, text: str) -> Path:
-    with atomic_output(path) as tmp:
-        tmp.write_text(text)
-    return Path(path)

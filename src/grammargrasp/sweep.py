@@ -130,8 +130,8 @@ def run_sweep(world: SweepWorld, runs: list[SweepRun], out: Path, backend: str =
     """Every run not yet in ``out/records.jsonl`` (a rerun resumes); -> all records, sorted."""
     from tqdm import tqdm
 
+    from .output import write_text
     from .parallel import map_unordered
-    from .report import write_text
 
     out.mkdir(parents=True, exist_ok=True)
     path, partial = out / "records.jsonl", out / "partial.jsonl"  # partial: runs appended as they finish

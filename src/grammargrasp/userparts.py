@@ -15,10 +15,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .atomic import atomic_output
 from .dataset import create_dataset, open_dataset, write_attrs
 from .errors import InputError
 from .io import load_mesh
+from .output import atomic_output
 from .targets import PLA_DENSITY, TargetConfig, dataset_attrs
 from .voxels import Mesh, mass_properties, voxelize_mesh
 

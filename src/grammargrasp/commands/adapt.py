@@ -62,7 +62,8 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
                  json_path: Path | None = None) -> dict:
     """summary.json, km.png, curves.png and adapt.md in ``out`` from records; returns the summary and table."""
     from ..explore import plot_curves, plot_km, summarize
-    from ..report import adaptation_table, strict_json, write_text
+    from ..output import strict_json, write_text
+    from ..report import adaptation_table
 
     summary = summarize(records)
     if settings is not None:

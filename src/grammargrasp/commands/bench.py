@@ -7,14 +7,13 @@ figures with flat, unit-named keys to ``--out``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import tempfile
 import time
 from pathlib import Path
 
-from ..atomic import atomic_output
+from ..output import write_json
 
 BENCHES = ("sim", "train", "explore", "physics", "penalty", "experiments")
 """The benchmarks besides ``data``, each ``commands/bench_NAME.py`` with ``register_bench``."""
@@ -38,11 +37,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def machine() -> dict:
     return {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version()}
-
-
-def write_json(path: Path, result: dict) -> None:
-    with atomic_output(path) as tmp:
-        tmp.write_text(json.dumps(result, indent=2))
 
 
 def _bench_data(args: argparse.Namespace) -> int:

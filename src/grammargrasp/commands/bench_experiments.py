@@ -68,7 +68,8 @@ def bench_experiments(pairs: int = 3, seeds: int = 2, budget: int = 100, weights
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .bench import machine, write_json
+    from ..output import write_json
+    from .bench import machine
 
     result = {**machine(), "command": f"grammargrasp bench experiments --pairs {args.pairs} --seeds {args.seeds} "
               f"--budget {args.budget}", **bench_experiments(args.pairs, args.seeds, args.budget, args.weights)}

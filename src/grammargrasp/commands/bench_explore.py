@@ -83,7 +83,8 @@ def bench_explore(budget: int = 200, weights: str | None = None) -> dict:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .bench import machine, write_json
+    from ..output import write_json
+    from .bench import machine
 
     result = {**machine(), "command": f"grammargrasp bench explore --budget {args.budget}",
               **bench_explore(args.budget, args.weights)}

@@ -37,7 +37,8 @@ def _run(args: argparse.Namespace) -> int:
     from ..calibration import RULE, penalty_scale, summarize_scale
     from ..errors import InputError
     from ..experiments import Task, TaskWorld
-    from .bench import machine, write_json
+    from ..output import write_json
+    from .bench import machine
 
     if args.tasks <= 0 or args.batch < 2:
         raise InputError("--tasks must be positive and --batch at least 2")

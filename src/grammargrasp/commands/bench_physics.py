@@ -132,9 +132,9 @@ def _main(args: argparse.Namespace) -> int:
     import mujoco
     import numpy as np
 
-    from ..dataset import git_revision
+    from ..output import git_revision, write_json
     from ..sim.checks import QUICK, ChecksConfig, run_checks
-    from .bench import machine, write_json
+    from .bench import machine
 
     if args.ablations:
         from ..sim.ablations import QUICK_ABLATIONS, AblationsConfig, run_ablations

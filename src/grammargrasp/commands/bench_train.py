@@ -22,8 +22,9 @@ def register_bench(bsub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..output import write_json
     from ..train import bench_train
-    from .bench import machine, write_json
+    from .bench import machine
 
     result = {**machine(), "command": f"grammargrasp bench train --grid {args.grid} --batch-size "
               f"{args.batch_size} --steps {args.steps} --threads {args.threads}"}

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 
-from ..atomic import atomic_output
 from ..errors import InputError
+from ..output import write_json
 
 PAPER_PARTS, PAPER_SAMPLES = 24_000, 140_000
 
@@ -70,12 +69,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     register_grasps(dsub)
 
 
-def _write_json(path: Path | None, summary: dict) -> None:
-    if path is not None:
-        with atomic_output(path) as tmp:
-            tmp.write_text(json.dumps(summary, indent=2))
-
-
 def _targets(args: argparse.Namespace) -> int:
     import time
 
@@ -95,7 +88,8 @@ def _targets(args: argparse.Namespace) -> int:
                "bytes": out.stat().st_size}
     print(f"wrote {out}: {args.count} samples of {parts} parts at {args.grid}^3 in {dt:.1f} s "
           f"({summary['samples_per_s']} samples/s, {summary['bytes'] / 1e6:.1f} MB)")
-    _write_json(args.json, summary)
+    if args.json is not None:
+        write_json(args.json, summary)
     return 0
 
 
@@ -123,5 +117,6 @@ def _import_mesh(args: argparse.Namespace) -> int:
         index = append_imported(args.append, part)
         summary["appended_index"] = index
         print(f"appended to {args.append} as sample {index} (use {args.append}:{index})")
-    _write_json(args.json, summary)
+    if args.json is not None:
+        write_json(args.json, summary)
     return 0

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from pathlib import Path
 
-from ..atomic import atomic_output
 from ..fingertips.data import FingertipDataConfig, generate_fingertips
 from ..fingertips.families import FAMILY_NAMES
+from ..output import write_json
 from .argtypes import positive_int
 
 
@@ -55,6 +54,5 @@ def _run(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {config.count} designs x {config.poses_per_design} poses at {config.grid}^3 in "
           f"{dt:.1f} s ({summary['designs_per_s']} designs/s, {summary['bytes'] / 1e6:.1f} MB)")
     if args.json is not None:
-        with atomic_output(args.json) as tmp:
-            tmp.write_text(json.dumps(summary, indent=2))
+        write_json(args.json, summary)
     return 0

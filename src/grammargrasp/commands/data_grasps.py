@@ -44,7 +44,7 @@ def register_grasps(dsub: argparse._SubParsersAction) -> None:
 def _grasps(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..grasps import GraspDataConfig, SamplerConfig, generate_grasps, grasp_summary
-    from ..report import strict_json, write_text
+    from ..output import strict_json, write_text
 
     if args.chunk_size <= 0:
         raise InputError(f"--chunk-size must be positive, got {args.chunk_size}")

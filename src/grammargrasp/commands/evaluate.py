@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _head(args: argparse.Namespace) -> int:
     from ..errors import InputError
-    from ..report import strict_json, write_text
+    from ..output import strict_json, write_text
     from ..train.grasp import head_report
 
     if not (args.grasps and args.fingertips):
@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"picture: {args.plot}")
     if args.json:
-        from ..report import strict_json, write_text
+        from ..output import strict_json, write_text
 
         write_text(args.json, strict_json(m))
     return 0

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..atomic import atomic_output
+from ..output import write_json
 
 HELP_TARGET = "DATASET.h5:INDEX, or a mesh file (STL/OBJ/PLY) with --units"
 HELP_TIP = "DATASET.h5:INDEX (a design of a fingertip dataset) or a family name such as flat, v_groove"
@@ -70,8 +70,7 @@ def explore_command(args: argparse.Namespace) -> dict:
                             "resume with the same settings, or choose another --out")
     args.out.mkdir(parents=True, exist_ok=True)
     if not settings_file.exists() or not args.resume:
-        with atomic_output(settings_file) as tmp:
-            tmp.write_text(json.dumps(settings, indent=1))
+        write_json(settings_file, settings, indent=1)
     r = explore_part(sample, tip, grammarizer, args.space, args.explorer, args.budget, args.seed, env, log,
                      resume=args.resume, backend="process" if args.workers > 1 else "serial", workers=args.workers)
     result = {"target": sample.source, "fingertip": args.fingertip, "space": args.space, "explorer": args.explorer,
@@ -79,11 +78,9 @@ def explore_command(args: argparse.Namespace) -> dict:
               "reached_80pct_at_episode": r.reached_at, "wall_time_s": r.wall_time_s,
               "best_pose": [float(v) for v in r.best_pose], "best_quality": r.best_reward,
               "best_outcome": r.best_outcome}
-    with atomic_output(args.out / "best.json") as tmp:
-        tmp.write_text(json.dumps(result, indent=2))
+    write_json(args.out / "best.json", result)
     if args.json is not None:
-        with atomic_output(args.json) as tmp:
-            tmp.write_text(json.dumps(result, indent=2))
+        write_json(args.json, result)
     if args.render is not None:
         from ..sim import Scene, SimTarget
         from ..sim.render import render_episode

@@ -6,12 +6,9 @@ OSMesa), so it works headless whatever ``MUJOCO_GL`` was when mujoco was first i
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
-from ..atomic import atomic_output
 from ..environment import Environment
 from ..errors import InputError
+from ..output import write_json
 
 HELP_TARGET = "DATASET.h5:INDEX, a mesh file (STL/OBJ/PLY, with --units), or box:EDGE / box:X,Y,Z (m)"
 
@@ -75,9 +72,7 @@ def grasp(target: str, fingertip: str, pose: str, environment: str | None = None
     result = {"target": tgt.name, "fingertip": fingertip, "pose": p, "target_boxes": scene.n_boxes,
               "pad_friction": scene.pad_friction, **env.to_dict(), **outcome.to_dict()}
     if json_path:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        with atomic_output(json_path) as tmp:
-            tmp.write_text(json.dumps(result, indent=2))
+        write_json(json_path, result)
     return result
 
 

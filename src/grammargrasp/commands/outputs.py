@@ -3,7 +3,7 @@
 Every command's ``--out``, ``--json``, ``--render``, ``--plot`` and ``--binvox`` is checked when the
 arguments are parsed: the nearest existing folder above the path must be a folder and writable, a
 file output must not be an existing folder, and a picture must have a suffix we can write. Missing
-folders are created at write time (:func:`..atomic.atomic_output`).
+folders are created at write time (:func:`..output.atomic_output`).
 """
 
 from __future__ import annotations

@@ -68,7 +68,8 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
     from ..fingertips.data import FingertipDataConfig, generate_fingertips
     from ..grasps import GraspDataConfig, generate_grasps
     from ..metrics import evaluate_checkpoint
-    from ..report import table_one, write_text
+    from ..output import write_json, write_text
+    from ..report import table_one
     from ..targets import TargetConfig, generate_targets
     from ..train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
 
@@ -85,7 +86,7 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
         t0 = time.perf_counter()
         fn()
         times[name] = time.perf_counter() - t0
-        write_text(times_file, json.dumps(times, indent=1))
+        write_json(times_file, times, indent=1)
         print(f"[{name}] {times[name]:.0f} s", flush=True)
 
     targets, tips = out / "targets.h5", out / "fingertips.h5"
@@ -119,7 +120,7 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
             data, fingertips = (tips, None) if kind == "ae2" else (targets, tips if kind == "ae3" else None)
             m[kind] = evaluate_checkpoint(kind, runs[kind], data, fingertips=fingertips, split="test",
                                           plot=out / f"{kind}_reconstructions.png")
-        write_text(metrics_file, json.dumps(m, indent=1, default=float))
+        write_json(metrics_file, m, indent=1, default=float)
 
     stage("evaluate", evaluate)
     def adapt() -> None:

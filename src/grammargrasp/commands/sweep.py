@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from .. import weights as shipped
     from ..checkpoint import read_sidecar
     from ..errors import InputError
-    from ..report import strict_json, write_text
+    from ..output import strict_json, write_json, write_text
     from ..runfolder import check_same_settings
     from ..sweep import SweepWorld, plan, run_sweep, summarize_sweep, sweep_markdown
 
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
                             "rerun with the same settings to go on, or choose another --out")
     else:
         args.out.mkdir(parents=True, exist_ok=True)
-        write_text(sfile, json.dumps(settings, indent=2) + "\n")
+        write_json(sfile, settings, indent=2, newline=True)
     world = SweepWorld(str(args.targets.resolve()), args.weights, args.budget)
     backend = "serial" if args.workers == 1 and args.backend == "process" else args.backend
     records = run_sweep(world, runs, args.out, backend, args.workers, args.address)

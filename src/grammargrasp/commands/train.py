@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"validation: {shown}")
     print(f"weights: {res.checkpoint} (sidecar {res.checkpoint.with_suffix('.json').name}), log: {res.log}")
     if args.json:
-        from ..report import strict_json, write_text
+        from ..output import strict_json, write_text
 
         write_text(args.json, strict_json({"kind": res.kind, "checkpoint": str(res.checkpoint),
                                            "epochs_run": res.epochs_run, "best_epoch": res.best_epoch,

@@ -244,12 +244,10 @@ def timing_line(r: AdaptRecord) -> str:
 
 def write_records(path: str | Path, records: Sequence[AdaptRecord]) -> None:
     """One JSON line per record, in the given order, written atomically; the wall times go to timings.jsonl."""
-    from ..atomic import atomic_output
+    from ..output import write_text
 
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
     for target, line in ((Path(path), record_line), (timings_path(path), timing_line)):
-        with atomic_output(target) as tmp:
-            tmp.write_text("".join(line(r) for r in records))
+        write_text(target, "".join(line(r) for r in records))
 
 
 def read_records(path: str | Path, strict: bool = True) -> list[AdaptRecord]:

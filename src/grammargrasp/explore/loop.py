@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from ..atomic import atomic_output
 from ..errors import InputError
+from ..output import provenance, write_json
 from .base import Explorer, Objective, SearchSpace, as_float_list, rng_from_state, rng_state
 from .cmaes import CMAES, CMAESConfig
 from .power import PoWER, PoWERConfig
@@ -139,16 +139,11 @@ def _seed_description(seed: int | np.random.SeedSequence | np.random.Generator) 
 
 def _write_meta(path: Path, space: SearchSpace, explorer: Explorer, budget: int, seed: Any, reward: RewardConfig,
                 stop: StopConfig | None) -> None:
-    from importlib.metadata import version
-
-    from ..dataset import git_revision, library_versions
-
     meta = {"format_version": STATE_FORMAT_VERSION, "space": space.name, "dim": space.dim,
             "explorer": explorer.name, "explorer_start": explorer.state_dict(), "budget": budget,
             "seed": _seed_description(seed), "reward": asdict(reward), "stop": None if stop is None else asdict(stop),
-            "versions": {**library_versions(), "cma": version("cma")}, "git_revision": git_revision()}
-    with atomic_output(path) as tmp:
-        tmp.write_text(json.dumps(meta, indent=2, sort_keys=True, default=_json_default) + "\n")
+            **provenance()}
+    write_json(path, meta, indent=2, sort_keys=True, newline=True, default=_json_default)
 
 
 def _json_default(o: Any) -> Any:
@@ -157,13 +152,6 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, np.ndarray):
         return o.tolist()
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _write_state(path: Path, state: dict[str, Any]) -> None:
-    with atomic_output(path) as tmp, open(tmp, "w") as f:
-        json.dump(state, f, sort_keys=True)
-        f.flush()
-        os.fsync(f.fileno())
 
 
 def run(objective: Objective, space: SearchSpace, explorer: Explorer, budget: int,
@@ -249,13 +237,14 @@ def run(objective: Objective, space: SearchSpace, explorer: Explorer, budget: in
                 f.flush()
                 os.fsync(f.fileno())
             jsonl_bytes += len(data)
-            _write_state(spath, {
+            state = {
                 "format_version": STATE_FORMAT_VERSION, "explorer": explorer.state_dict(), "rng": rng_state(rng),
                 "stop": rule.state_dict(), "jsonl_bytes": jsonl_bytes, "batch": batch, "episodes": result.episodes,
                 "reached_at": result.reached_at, "successes": result.successes, "rewards": result.rewards,
                 "first_batch_success": result.first_batch_success, "wall_time_s": result.wall_time_s,
                 "wall_time_to_reach_s": result.wall_time_to_reach_s, "space": space.name, "budget": budget,
                 "first_batch_spread_mm": result.first_batch_spread_mm,
-                "first_batch_spread_deg": result.first_batch_spread_deg})
+                "first_batch_spread_deg": result.first_batch_spread_deg}
+            write_json(spath, state, indent=None, sort_keys=True)  # atomic: it vouches for the log's length
     bar.close()
     return result

@@ -37,7 +37,7 @@ def plot_curves(records: Sequence[AdaptRecord], path: str | Path, window: int = 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plots import save
+    from ..output import save_figure
 
     agents = sorted({r.agent for r in records})
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex="col")
@@ -64,5 +64,4 @@ def plot_curves(records: Sequence[AdaptRecord], path: str | Path, window: int = 
         axes[0, col].legend(loc="lower right", fontsize=8)
     fig.suptitle("Adaptation: mean and 25-75 % band across runs (stopped runs carried forward)")
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    return save(fig, path)
+    return save_figure(fig, path, bbox_inches="tight")

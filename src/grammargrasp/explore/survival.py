@@ -247,14 +247,13 @@ def summarize(records: Sequence[AdaptRecord], seed: int = 0, n_boot: int = 2000,
 
 def plot_km(records: Sequence[AdaptRecord], path, threshold: float = 0.8):
     """Kaplan-Meier curves (share of runs at 80 %, with the 95 % band) per phase and change kind, as a PNG."""
-    from pathlib import Path
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plots import save
+    from ..output import save_figure
 
     agents = sorted({r.agent for r in records})
     kinds = sorted({r.kind for r in records})
@@ -280,5 +279,4 @@ def plot_km(records: Sequence[AdaptRecord], path, threshold: float = 0.8):
                 ax.legend(loc="lower right", fontsize=8)
     fig.suptitle("Episodes to 80 % success, censored at the cap: Kaplan-Meier with 95 % bands")
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    return save(fig, path)
+    return save_figure(fig, path, bbox_inches="tight")

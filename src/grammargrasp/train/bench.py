@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..checkpoint import versions, write_json
 from ..models import ae1_loss, ae2_loss
+from ..output import library_versions, write_json
 from .config import AE1Config, AE2Config
 from .data import FingertipArrays, TargetArrays
 from .jobs import _ae1_job, _ae2_job
@@ -115,9 +115,9 @@ def bench_train(kind: str = "ae1", grid_n: int = 16, batch_size: int = 256, step
     result = {"kind": kind, "grid_n": grid_n, "batch_size": batch_size, "steps": steps, "rounds": rounds,
               "threads": torch.get_num_threads(), "device": str(dev),
               "bare_samples_per_s": n / bare_s, "loop_samples_per_s": n / loop_s,
-              "loop_over_bare": bare_s / loop_s, "versions": versions()}
+              "loop_over_bare": bare_s / loop_s, "versions": library_versions()}
     log.info("bench train %s: loop %.0f samples/s, bare %.0f samples/s (%.0f %%)", kind,
              result["loop_samples_per_s"], result["bare_samples_per_s"], 100 * result["loop_over_bare"])
     if json_path is not None:
-        write_json(Path(json_path), result)
+        write_json(json_path, result, indent=2, sort_keys=True, newline=True)
     return result

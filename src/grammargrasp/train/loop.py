@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from .. import checkpoint as ckpt
 from ..errors import InputError
+from ..output import write_json
 from .config import TrainConfig, TrainResult
 
 log = logging.getLogger(__name__)
@@ -154,7 +155,7 @@ def fit(job: Job, cfg: TrainConfig, g_order: torch.Generator, rng: np.random.Gen
         log.warning("%s: nothing to resume, starting from epoch 0", out)
     elif log_path.exists():
         log_path.unlink()
-    ckpt.write_json(out / "config.json", {"kind": job.kind, **cfg.to_json()})
+    write_json(out / "config.json", {"kind": job.kind, **cfg.to_json()}, indent=2, sort_keys=True, newline=True)
     base_info = {"training": cfg.to_json(), **job.info}
     tb = _tensorboard(out)
     while epoch < cfg.epochs and bad < cfg.patience:
