@@ -196,6 +196,8 @@ def plot_reconstructions(rows: list[tuple[str, np.ndarray, np.ndarray, str]], pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .output import save_figure
+
     fig = plt.figure(figsize=(6.4, 3.0 * len(rows)))
     for r, (label, x, prob, caption) in enumerate(rows):
         for c, (vox, name, color) in enumerate([(x > 0, "input", "tab:blue"),
@@ -209,11 +211,7 @@ def plot_reconstructions(rows: list[tuple[str, np.ndarray, np.ndarray, str]], pa
                 ax.text2D(0.0, -0.08, caption, transform=ax.transAxes, fontsize=6)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.1 / len(rows)))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def caption_pose(true: np.ndarray, pred: np.ndarray) -> str:

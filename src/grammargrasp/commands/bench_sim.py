@@ -7,7 +7,6 @@ the same episodes, so ``episode_to_raw_ratio`` is the overhead of the episode lo
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import platform
@@ -17,6 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ..output import write_json
 from ..sim import EpisodeConfig, GraspEvaluator, Scene, SimTarget, box_mesh, run_episode
 
 log = logging.getLogger(__name__)
@@ -83,8 +83,7 @@ def bench_sim(out: str | Path | None = None, episodes: int = 200, seed: int = 0,
         "mujoco_version": mujoco.__version__,
     }
     if out is not None:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(json.dumps(result, indent=2))
+        write_json(out, result)
     return result
 
 
@@ -109,7 +108,7 @@ def register_bench(bsub) -> None:
 
 
 def _main(args) -> int:
-    from .bench import machine, write_json
+    from .bench import machine
 
     if args.episodes < 2:
         from ..errors import InputError

@@ -14,7 +14,6 @@ and the learning-curve PNG.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ..output import write_json
 from ..rotations import canonical, quat_multiply
 from .adapt import AdaptConfig, Agent, ChangePair, run_protocol
 from .base import Explorer, SearchSpace
@@ -166,7 +166,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(f"improvement after the change (1 - RMST latent / RMST pose): {iv['value']:.3f} "
               f"[{iv['ci95_low']:.3f}, {iv['ci95_high']:.3f}] over {iv['pairs']} pairs; curves {png}")
     if args.json:
-        args.json.write_text(json.dumps(res, indent=2, sort_keys=True) + "\n")
+        write_json(args.json, res, indent=2, sort_keys=True, newline=True)
 
 
 if __name__ == "__main__":

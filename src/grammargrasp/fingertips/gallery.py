@@ -51,6 +51,8 @@ def draw_gallery(path: str | Path, designs: Sequence[Fingertip] | None = None, g
     import matplotlib.pyplot as plt
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+    from ..output import save_figure
+
     designs = gallery_designs() if designs is None else list(designs)
     cols = 3 if voxels else 2
     fig = plt.figure(figsize=(3.7 * cols, 2.9 * len(designs)))
@@ -105,8 +107,6 @@ def draw_gallery(path: str | Path, designs: Sequence[Fingertip] | None = None, g
         ax.set_title("contact relief", fontsize=9)
         ax.tick_params(labelsize=6)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    path = save_figure(fig, path, dpi=dpi)
     log.info("wrote %s", path)
     return path

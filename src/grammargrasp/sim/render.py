@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from ..errors import InputError
+from ..output import atomic_output
 from .episode import run_episode
 from .outcome import GraspOutcome
 from .scene import Scene
@@ -136,12 +137,12 @@ def render_episode(scene: Scene, pose: object, out: str | Path, width: int = 640
     else:
         outcome, states = record_episode(scene, pose, every=20)
         frames = render_states(scene, states, width, height)
-    out.parent.mkdir(parents=True, exist_ok=True)
     from PIL import Image
 
     images = [Image.fromarray(f) for f in frames]
-    if suffix == ".png":
-        images[0].save(out)
-    else:
-        images[0].save(out, save_all=True, append_images=images[1:], duration=40, loop=0)
+    with atomic_output(out) as tmp:
+        if suffix == ".png":
+            images[0].save(tmp)
+        else:
+            images[0].save(tmp, save_all=True, append_images=images[1:], duration=40, loop=0)
     return outcome

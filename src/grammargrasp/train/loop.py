@@ -8,6 +8,7 @@ to an uninterrupted one.
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import math
 import os
@@ -22,7 +23,7 @@ from tqdm import tqdm
 
 from .. import checkpoint as ckpt
 from ..errors import InputError
-from ..output import write_json
+from ..output import write_json, write_text
 from .config import TrainConfig, TrainResult
 
 log = logging.getLogger(__name__)
@@ -115,10 +116,11 @@ def _truncate_log(path: Path, last_epoch: int) -> None:
     if not rows:
         return
     keep = [r for r in rows if int(r["epoch"]) <= last_epoch]
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(keep)
+    text = io.StringIO()
+    w = csv.DictWriter(text, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(keep)
+    write_text(path, text.getvalue())  # a whole-file rewrite: atomic, so a kill here keeps the old log
 
 
 def _comparable(cfg: TrainConfig) -> dict:
