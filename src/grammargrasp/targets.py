@@ -15,6 +15,7 @@ import numpy as np
 
 from .errors import InputError
 from .features import CLASS_NAMES, FEATURE_CLASSES, MAX_PARAMS, REF_EDGE, build_part
+from .output import config_json
 from .rotations import quat_to_matrix, random_quaternion
 from .voxels import SUPPORTED_GRIDS, Mesh, cell_centres, mass_properties, supersample_points
 
@@ -80,7 +81,7 @@ class TargetConfig:
         need(len(self.classes) > 0, "classes must not be empty")
 
     def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        return config_json(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> TargetConfig:

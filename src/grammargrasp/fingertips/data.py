@@ -7,7 +7,6 @@ sees every geometry under several poses. Unit ``u`` draws everything from
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ import numpy as np
 
 from .. import dataset
 from ..errors import InputError
+from ..output import config_json
 from .design import (
     FINGERTIP_EXTENT,
     MAX_AMPLITUDE,
@@ -66,9 +66,7 @@ class FingertipDataConfig:
             get_family(name)
 
     def to_json(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["families"] = list(self.families)
-        return d
+        return config_json(self)
 
     @classmethod
     def from_json(cls, d: dict) -> FingertipDataConfig:

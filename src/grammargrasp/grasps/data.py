@@ -12,7 +12,6 @@ with ``graspable = False`` and no candidates, never dropped. Chunks of pairs run
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..output import config_json
 from .sampler import SAMPLERS, SamplerConfig, propose
 
 SPLIT_CODES = ("train", "val", "test")
@@ -61,9 +61,7 @@ class GraspDataConfig:
             raise InputError("val_fraction must be > 0, test_fraction >= 0 and their sum < 1")
 
     def to_json(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["sampler"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["sampler"].items()}
-        return d
+        return config_json(self)
 
     @classmethod
     def from_json(cls, d: dict) -> GraspDataConfig:

@@ -7,11 +7,12 @@ voxel logits and normalised vectors.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from ..output import config_json
 from .layers import VoxelDecoder, VoxelEncoder, check_grid, mlp, quat_canonical, quat_matrix_features
 
 N_PHYSICAL = 8  # [mass, com_x, com_y, com_z, I1, I2, I3, mu]
@@ -40,7 +41,7 @@ class TargetAEConfig:
             raise ValueError(f"latent must be >= 1, got {self.latent}")
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return config_json(self)
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,7 @@ class FingertipAEConfig:
         return self.latent - self.pose_latent
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return config_json(self)
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ class FusionAEConfig:
             raise ValueError(f"latent (m_C) must be in [1, m_T + m_G), got {self.latent}")
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return config_json(self)
 
 
 def _buffers(module: nn.Module, name: str, k: int) -> None:

@@ -9,11 +9,12 @@ Scoring costs no simulated episode.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from ..output import config_json
 from .autoencoders import N_POSE
 from .layers import mlp
 
@@ -34,7 +35,7 @@ class GraspHeadConfig:
             raise ValueError("GraspHeadConfig: latent, bank and hidden widths must be >= 1")
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return config_json(self)
 
 
 class GraspHead(nn.Module):

@@ -19,12 +19,13 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
 from tqdm import tqdm
 
+from ..output import config_json
 from .checks import TOP_DOWN, coulomb_ratio, near_top_poses, run_timed
 from .config import DEFAULT_CONFIG
 from .episode import run_episode
@@ -69,7 +70,7 @@ class AblationsConfig:
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict (tuples as lists)."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        return config_json(self)
 
 
 QUICK_ABLATIONS = AblationsConfig(impratios=(2.0, 10.0), impratio_poses=12, armature_poses=12,

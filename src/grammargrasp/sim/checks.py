@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from tqdm import tqdm
@@ -25,6 +25,7 @@ from tqdm import tqdm
 from .. import voxels
 from ..environment import Environment
 from ..features import CLASS_NAMES
+from ..output import config_json
 from ..rotations import canonical, quat_multiply, random_quaternion
 from .episode import run_episode
 from .evaluate import GraspEvaluator
@@ -63,7 +64,7 @@ class ChecksConfig:
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict (tuples as lists)."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        return config_json(self)
 
 
 QUICK = ChecksConfig(block_edges_m=(0.045,), block_frictions=(0.3, 1.0), classes=("o_ring", "blind_hole"),
