@@ -93,7 +93,7 @@ class StageClock:
         self.spent = json.loads(self.clock_file.read_text()) if self.clock_file.exists() else {}
 
     def run(self, name: str, fn) -> None:
-        from ..report import write_text
+        from ..output import write_json
 
         if name in self.times:
             print(f"[{name}] done before ({self.times[name]:.0f} s)")
@@ -101,16 +101,16 @@ class StageClock:
         before = float(self.spent.get(name, 0.0))
         print(f"[{name}] ..." + (f" (resumed; {before:.0f} s spent in earlier runs)" if before else ""), flush=True)
         t0 = time.perf_counter()
-        beat = _Heartbeat(lambda: write_text(self.clock_file, json.dumps(
-            {**self.spent, name: before + time.perf_counter() - t0}, indent=1)), self.every)
+        beat = _Heartbeat(lambda: write_json(self.clock_file, {**self.spent, name: before + time.perf_counter() - t0},
+                                             indent=1), self.every)
         try:
             fn()
         finally:
             beat.stop()
         self.times[name] = before + time.perf_counter() - t0
-        write_text(self.times_file, json.dumps(self.times, indent=1))
+        write_json(self.times_file, self.times, indent=1)
         self.spent.pop(name, None)
-        write_text(self.clock_file, json.dumps(self.spent, indent=1))
+        write_json(self.clock_file, self.spent, indent=1)
         print(f"[{name}] {self.times[name]:.0f} s", flush=True)
 
 
@@ -122,7 +122,8 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
     from ..fingertips.data import FingertipDataConfig, generate_fingertips
     from ..grasps import GraspDataConfig, generate_grasps
     from ..metrics import evaluate_checkpoint
-    from ..report import table_one, write_text
+    from ..output import write_json, write_text
+    from ..report import table_one
     from ..targets import TargetConfig, generate_targets
     from ..train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
 
@@ -162,7 +163,7 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
             data, fingertips = (tips, None) if kind == "ae2" else (targets, tips if kind == "ae3" else None)
             m[kind] = evaluate_checkpoint(kind, runs[kind], data, fingertips=fingertips, split="test",
                                           plot=out / f"{kind}_reconstructions.png")
-        write_text(metrics_file, json.dumps(m, indent=1, default=float))
+        write_json(metrics_file, m, indent=1, default=float)
 
     stage("evaluate", evaluate)
     def adapt() -> None:

@@ -8,6 +8,7 @@ to an uninterrupted one.
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import math
 import os
@@ -22,6 +23,7 @@ from tqdm import tqdm
 
 from .. import checkpoint as ckpt
 from ..errors import InputError
+from ..output import write_json, write_text
 from .config import TrainConfig, TrainResult
 
 log = logging.getLogger(__name__)
@@ -114,10 +116,11 @@ def _truncate_log(path: Path, last_epoch: int) -> None:
     if not rows:
         return
     keep = [r for r in rows if int(r["epoch"]) <= last_epoch]
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(keep)
+    text = io.StringIO()
+    w = csv.DictWriter(text, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(keep)
+    write_text(path, text.getvalue())  # a whole-file rewrite: atomic, so a kill here keeps the old log
 
 
 def _comparable(cfg: TrainConfig) -> dict:
@@ -154,7 +157,7 @@ def fit(job: Job, cfg: TrainConfig, g_order: torch.Generator, rng: np.random.Gen
         log.warning("%s: nothing to resume, starting from epoch 0", out)
     elif log_path.exists():
         log_path.unlink()
-    ckpt.write_json(out / "config.json", {"kind": job.kind, **cfg.to_json()})
+    write_json(out / "config.json", {"kind": job.kind, **cfg.to_json()}, indent=2, sort_keys=True, newline=True)
     base_info = {"training": cfg.to_json(), **job.info}
     tb = _tensorboard(out)
     while epoch < cfg.epochs and bad < cfg.patience:
