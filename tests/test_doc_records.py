@@ -35,3 +35,20 @@ def test_the_grasp_aware_tables_come_from_the_committed_records():
     assert sorted(settings["agents"]) == ["latent", "pose", "pose-learned-start", "pose-reanchored"]
     table = adaptation_table(summarize(records))
     assert table in (ROOT / "docs" / "grasp-aware.md").read_text()
+
+
+def test_the_second_grasp_aware_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, second version (proposal start, first-batch screen): its records merged with
+    the baselines' regenerate its adaptation table exactly."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    records, settings = merge_runs([data / "adapt-grasp-aware-v2" / "records.jsonl",
+                                    data / "adapt-baselines" / "records.jsonl"])
+    assert len(records) == 400  # 20 pairs of each change x 2 seeds x 5 agents
+    assert sorted(settings["agents"]) == ["latent", "latent-no-screen", "pose", "pose-learned-start",
+                                          "pose-reanchored"]
+    table = adaptation_table(summarize(records))
+    assert table in (ROOT / "docs" / "grasp-aware.md").read_text()
