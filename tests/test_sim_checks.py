@@ -53,7 +53,9 @@ def test_same_seed_gives_the_same_figures():
     def figures(seed: int) -> dict:  # timings aside
         return {k: v for k, v in run_checks(tiny, seed).items() if not k.endswith(("_wall_s", "_per_s", "_ms_mean"))}
 
-    assert figures(4) == figures(4)
+    first = figures(4)
+    assert first, "run_checks returned no figures"  # an empty dict would equal itself
+    assert first == figures(4)
 
 
 def test_bench_physics_ablations_quick_shows_what_each_setting_buys(tmp_path):
@@ -107,4 +109,6 @@ def test_same_seed_gives_the_same_ablation_figures():
         return {k: v for k, v in run_ablations(tiny, seed).items() if not k.endswith(("_s", "_ms", "_ratio"))
                 or k.endswith("coulomb_ratio")}
 
-    assert figures(2) == figures(2)
+    first = figures(2)
+    assert first, "run_ablations returned no figures"  # an empty dict would equal itself
+    assert first == figures(2)
