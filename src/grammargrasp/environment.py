@@ -155,10 +155,6 @@ class Environment:
 
     def to_dict(self) -> dict[str, float]:
         """Flat JSON-ready form, units in the names."""
-        return {
-            "relative_humidity_pct": self.relative_humidity,
-            "temperature_C": self.temperature,
-            "irradiance_W_m2": self.irradiance,
-            "gravity_m_s2": self.gravity,
-            "friction_factor": self.friction_factor,
-        }
+        values = (self.relative_humidity, self.temperature, self.irradiance)
+        return {**dict(zip(ENVIRONMENT_NAMES, values, strict=True)), "gravity_m_s2": self.gravity,
+                "friction_factor": self.friction_factor}

@@ -41,6 +41,7 @@ from .fingertips import Fingertip, load_fingertip
 from .io import TargetSample, read_target
 from .rotations import canonical, quat_multiply
 from .sim import GraspEvaluator, SimTarget
+from .sim.hand import HAND_OPENING
 
 log = logging.getLogger(__name__)
 
@@ -431,9 +432,6 @@ def make_agents(world: TaskWorld, names: tuple[str, ...] | list[str] = DEFAULT_A
 
 
 # --- one part, one fingertip: what `grammargrasp explore` runs -----------------------------------
-
-HAND_OPENING = 0.080  # m, 2 x 40 mm stroke
-
 
 def min_width(mesh) -> float:
     """Smallest width of the part over the directions of its face normals and 2,000 more: the narrowest way

@@ -13,14 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .environment import ENVIRONMENT_NAMES
 from .errors import InputError
 from .features import CLASS_NAMES, FEATURE_CLASSES, MAX_PARAMS, REF_EDGE, build_part
 from .rotations import quat_to_matrix, random_quaternion
 from .voxels import SUPPORTED_GRIDS, Mesh, cell_centres, mass_properties, supersample_points
 
 PHYSICAL_NAMES = ["mass_kg", "com_x_m", "com_y_m", "com_z_m", "I1_kgm2", "I2_kgm2", "I3_kgm2", "mu"]
-ENVIRONMENT_NAMES = ["relative_humidity_pct", "temperature_C", "irradiance_W_m2"]
-PLA_DENSITY = 1240.0
+PLA_DENSITY = 1240.0  # kg/m^3 (DESIGN.md)
 
 
 @dataclass(frozen=True)
@@ -256,7 +256,7 @@ def make_chunk(config_dict: dict, start: int, stop: int, seed: int) -> dict[str,
 def dataset_attrs(config: TargetConfig) -> dict:
     return {
         "grid_n": config.grid, "extent": config.extent, "class_names": CLASS_NAMES,
-        "physical_names": PHYSICAL_NAMES, "environment_names": ENVIRONMENT_NAMES,
+        "physical_names": PHYSICAL_NAMES, "environment_names": list(ENVIRONMENT_NAMES),
         "param_names": {c.name: list(c.params) for c in FEATURE_CLASSES.values()},
         "density": config.density,
     }

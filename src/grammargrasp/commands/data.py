@@ -14,6 +14,8 @@ PAPER_PARTS, PAPER_SAMPLES = 24_000, 140_000
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..targets import PLA_DENSITY
+
     p = sub.add_parser("data", help="make the target and fingertip datasets, import your own part",
                        description="Make the HDF5 datasets the autoencoders train on (docs/formats.md).")
     dsub = p.add_subparsers(dest="data_command", metavar="DATASET", required=True)
@@ -52,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="cells per side (default 16)")
     m.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
     material = m.add_mutually_exclusive_group()
-    material.add_argument("--density", type=float, default=None, help="kg/m^3 (default 1240, PLA)")
+    material.add_argument("--density", type=float, default=None, help=f"kg/m^3 (default {PLA_DENSITY:g}, PLA)")
     material.add_argument("--mass", type=float, default=None,
                           help="the part's mass in kg, instead of --density (density = mass / volume)")
     m.add_argument("--friction", type=float, default=0.4, help="surface friction coefficient (default 0.4)")

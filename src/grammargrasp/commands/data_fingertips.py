@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..atomic import atomic_output
 from ..fingertips.data import FingertipDataConfig, generate_fingertips
+from ..fingertips.design import FINGERTIP_EXTENT
 from ..fingertips.families import FAMILY_NAMES
 from .argtypes import positive_int
 
@@ -28,7 +29,7 @@ def register_fingertips(data_subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--count", type=int, default=defaults.count,
                    help="number of designs (default %(default)s)")
     p.add_argument("--grid", type=int, default=defaults.grid, choices=(16, 32),
-                   help="voxels per side of the 0.04 m fingertip grid (default %(default)s)")
+                   help=f"voxels per side of the {FINGERTIP_EXTENT} m fingertip grid (default %(default)s)")
     p.add_argument("--poses-per-design", type=int, default=defaults.poses_per_design,
                    help="TCP poses per design; samples = count x this (default %(default)s)")
     p.add_argument("--families", nargs="+", default=list(defaults.families), metavar="NAME",

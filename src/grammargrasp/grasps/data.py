@@ -99,10 +99,11 @@ def grasp_chunk(config: dict, start: int, stop: int, seed: int) -> dict[str, np.
     """Pairs ``start..stop-1``: their draws and every candidate's outcome (the generate() chunk function)."""
     from ..dataset import unit_rng
     from ..environment import Environment
-    from ..experiments import HAND_OPENING, min_width
+    from ..experiments import min_width
     from ..fingertips import load_fingertip
     from ..io import read_target
     from ..sim import GraspEvaluator, SimTarget
+    from ..sim.hand import HAND_OPENING
 
     cfg = GraspDataConfig.from_json(config)
     pairs: dict[str, list] = {k: [] for k in ("pair", "split", "target", "fingertip", "class_id", "family",

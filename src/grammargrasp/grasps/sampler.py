@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import InputError
 from ..fingertips.poses import sample_poses
 from ..rotations import canonical, quat_multiply
+from ..sim.hand import HAND_OPENING
 from ..voxels import Mesh
 
 SAMPLERS = ("antipodal", "top_down", "random")
@@ -39,7 +40,7 @@ class SamplerConfig:
 
     mix: tuple[float, float, float] = (0.5, 0.3, 0.2)
     """Shares of antipodal, top-down and random candidates (normalised)."""
-    hand_opening: float = 0.080
+    hand_opening: float = HAND_OPENING
     """Widest jaw opening, m (2 x 40 mm)."""
     width_margin: float = 0.006
     """Antipodal widths must be below hand_opening minus this, m."""

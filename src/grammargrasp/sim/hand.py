@@ -19,12 +19,15 @@ import numpy as np
 
 from .. import voxels
 from ..errors import InputError
+from ..fingertips.design import FINGERTIP_EXTENT
+from ..fingertips.families import MOUNT_Y
 
 HAND_MASS = 0.73  # kg, whole hand with fingers (Franka Emika data sheet)
 FINGER_MASS = 0.015  # kg each, finger with fingertip
 FLANGE_TO_TCP = 0.1034  # m
 FLANGE_TO_FINGER_BASE = 0.0584  # m
 FINGER_STROKE = 0.040  # m per finger
+HAND_OPENING = 2 * FINGER_STROKE  # m, widest jaw opening (80 mm)
 GRIP_FORCE_CONTINUOUS = 70.0  # N
 GRIP_FORCE_PEAK = 140.0  # N
 PALM_HALF = (0.0315, 0.102, FLANGE_TO_FINGER_BASE / 2)  # m half sizes: ~63 x 204 x 58 mm housing
@@ -41,9 +44,7 @@ CONTACT_SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
 MUJOCO_SOLREF = (0.02, 1.0)  # MuJoCo's own defaults (contacts and limits); only sim/ablations.py uses them
 MUJOCO_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 
-FINGERTIP_EXTENT = 0.04  # m, side of the fingertip grid (docs/formats.md)
 FINGERTIP_GRID = 16
-MOUNT_Y = 0.010  # m, mounting plane of the fingertip frame
 
 
 @dataclass(frozen=True)

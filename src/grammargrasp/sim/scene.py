@@ -17,6 +17,7 @@ import numpy as np
 from .. import voxels
 from ..environment import Environment
 from ..errors import InputError
+from ..targets import PLA_DENSITY
 from .config import DEFAULT_CONFIG, EpisodeConfig
 from .hand import (
     CONTACT_SOLIMP,
@@ -28,7 +29,6 @@ from .hand import (
     resolve_fingertip,
 )
 
-PLA_DENSITY = 1240.0  # kg/m^3 (DESIGN.md)
 DEFAULT_PART_FRICTION = 0.4  # PLA, 3D printed, at the reference environment (targets.TargetConfig default)
 
 # collision bits: part collides with table and hand; the hand with table and part, never itself
