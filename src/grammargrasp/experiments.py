@@ -477,6 +477,10 @@ class ExploreResult:
     """Wall time of the search."""
 
 
+PART_SPACES = ("latent", "pose")
+"""The search spaces of :func:`explore_part` (of ``explore.SPACES``): AE3's latent space, or the raw pose."""
+
+
 def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space: str = "latent",
                  explorer: str = "power", budget: int = 200, seed: int = 0, environment: Environment | None = None,
                  log_path: str | Path | None = None, resume: bool = False, backend: str = "serial",
@@ -501,7 +505,7 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
     elif space == "pose":
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
     else:
-        raise InputError(f"unknown space {space!r}: use latent or pose")
+        raise InputError(f"unknown space {space!r}: use {' or '.join(PART_SPACES)}")
     target = SimTarget.from_sample(sample)
     seen: list[tuple[float, list, dict]] = []  # (quality, pose, outcome) of this process's episodes
 

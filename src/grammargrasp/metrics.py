@@ -21,6 +21,8 @@ from .models import FingertipAE, Grammarizer, TargetAE
 
 THRESHOLD = 0.5
 TOLERANCE = 0.05
+SPLITS = ("train", "val", "test", "all")
+"""The splits a checkpoint can be scored on (``all``: the whole dataset)."""
 _PHYS = ["mass", "com_x", "com_y", "com_z", "I1", "I2", "I3", "mu"]
 
 
@@ -239,8 +241,8 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
     from .errors import InputError
     from .train.data import fixed_pairs, load_fingertips, load_targets, paired, split_by_group
 
-    if split not in ("train", "val", "test", "all"):
-        raise InputError(f"split must be train, val, test or all, got {split!r}")
+    if split not in SPLITS:
+        raise InputError(f"split must be {', '.join(SPLITS[:-1])} or {SPLITS[-1]}, got {split!r}")
     t = read_sidecar(checkpoint).get("training", {})
 
     def rows(groups: np.ndarray, what: str) -> torch.Tensor:

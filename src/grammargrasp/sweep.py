@@ -20,7 +20,6 @@ import numpy as np
 from .errors import InputError
 
 log = logging.getLogger(__name__)
-SPACES = ("latent", "pose")
 
 
 @dataclass(frozen=True)
@@ -93,6 +92,7 @@ def plan(targets: str, training: dict, per_class: int, families: tuple[str, ...]
          split: str = "test") -> list[SweepRun]:
     """The runs: the first ``per_class`` held-out samples of each class x families x spaces x seeds."""
     from .dataset import open_dataset
+    from .experiments import PART_SPACES
     from .features import CLASS_NAMES
     from .fingertips import FAMILY_NAMES
 
@@ -106,7 +106,8 @@ def plan(targets: str, training: dict, per_class: int, families: tuple[str, ...]
     runs = []
     for c, name in enumerate(CLASS_NAMES):
         for t in rows[labels[rows] == c][:per_class]:
-            runs += [SweepRun(int(t), name, fam, sp, s) for fam in families for sp in SPACES for s in range(seeds)]
+            runs += [SweepRun(int(t), name, fam, sp, s) for fam in families for sp in PART_SPACES
+                     for s in range(seeds)]
     if not runs:
         raise InputError(f"no {split}-split samples in {targets}: use a larger dataset or --split all")
     return runs

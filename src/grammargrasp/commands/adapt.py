@@ -12,6 +12,7 @@ from .argtypes import positive_int
 def register(sub: argparse._SubParsersAction) -> None:
     from ..adaptation import SPLITS
     from ..experiments import AGENTS, DEFAULT_AGENTS
+    from ..explore import EXPLORERS
     from ..parallel import BACKENDS
 
     p = sub.add_parser(
@@ -39,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--window", type=positive_int, default=20, help="M of eq. (28) (default 20)")
     p.add_argument("--threshold", type=float, default=0.8, help="R_success of eq. (28) (default 0.8)")
     p.add_argument("--changes", default="gripper,target", help="gripper, target or both (default both)")
-    p.add_argument("--explorer", choices=("power", "power_paper", "cmaes"), default="power",
+    p.add_argument("--explorer", choices=tuple(EXPLORERS), default="power",
                    help="explorer of every agent (default power: episodic PoWER)")
     p.add_argument("--presearch", type=positive_int, default=24,
                    help="poses of the feasibility pre-search (default 24)")

@@ -14,7 +14,9 @@ PAPER_PARTS, PAPER_SAMPLES = 24_000, 140_000
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..io import UNITS
     from ..targets import PLA_DENSITY
+    from ..voxels import SUPPORTED_GRIDS
 
     p = sub.add_parser("data", help="make the target and fingertip datasets, import your own part",
                        description="Make the HDF5 datasets the autoencoders train on (docs/formats.md).")
@@ -30,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "the paper's size)")
     t.add_argument("--parts", type=int, default=None, help="distinct parts (default: count x 24/140, i.e. "
                    "24,000 for the paper's 140,000 samples)")
-    t.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="cells per side (default 16)")
+    t.add_argument("--grid", type=int, default=16, choices=SUPPORTED_GRIDS, help="cells per side (default 16)")
     t.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
     t.add_argument("--supersample", type=int, default=0, help="also store the occupied fraction per cell, "
                    "from S^3 sub-samples (default 0: off)")
@@ -49,9 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "generalized winding number, with a warning). Writes a one-sample dataset (--out), appends it to an existing "
         "dataset (--append), and/or writes a binvox file (--binvox).")
     m.add_argument("mesh", type=Path, help="PART.stl / .obj / .ply")
-    m.add_argument("--units", choices=("m", "cm", "mm"), default=None,
+    m.add_argument("--units", choices=tuple(UNITS), default=None,
                    help="units of the file (guessed from its size, with a warning, if omitted)")
-    m.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="cells per side (default 16)")
+    m.add_argument("--grid", type=int, default=16, choices=SUPPORTED_GRIDS, help="cells per side (default 16)")
     m.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
     material = m.add_mutually_exclusive_group()
     material.add_argument("--density", type=float, default=None, help=f"kg/m^3 (default {PLA_DENSITY:g}, PLA)")

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from ..atomic import atomic_output
-from ..fingertips.data import FingertipDataConfig, generate_fingertips
+from ..fingertips.data import FINGERTIP_GRIDS, FingertipDataConfig, generate_fingertips
 from ..fingertips.design import FINGERTIP_EXTENT
 from ..fingertips.families import FAMILY_NAMES
 from .argtypes import positive_int
@@ -28,7 +28,7 @@ def register_fingertips(data_subparsers: argparse._SubParsersAction) -> None:
                    help="output HDF5 (default fingertips.h5)")
     p.add_argument("--count", type=int, default=defaults.count,
                    help="number of designs (default %(default)s)")
-    p.add_argument("--grid", type=int, default=defaults.grid, choices=(16, 32),
+    p.add_argument("--grid", type=int, default=defaults.grid, choices=FINGERTIP_GRIDS,
                    help=f"voxels per side of the {FINGERTIP_EXTENT} m fingertip grid (default %(default)s)")
     p.add_argument("--poses-per-design", type=int, default=defaults.poses_per_design,
                    help="TCP poses per design; samples = count x this (default %(default)s)")

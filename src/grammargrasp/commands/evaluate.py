@@ -8,18 +8,21 @@ from .argtypes import positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from ..checkpoint import KINDS
+    from ..metrics import SPLITS
+
     p = subparsers.add_parser(
         "evaluate", help="reconstruction metrics of a trained AE1, AE2 or AE3",
         description="Accuracy (paper definition), IoU, physical-vector and pose errors on a split of the "
                     "dataset, re-made from the checkpoint's training config. See docs/autoencoders.md.")
-    p.add_argument("model", choices=["ae1", "ae2", "ae3", "head"],
+    p.add_argument("model", choices=(*KINDS, "head"),
                    help="ae1|ae2|ae3: reconstruction (ae1 and ae2 also from an AE3 checkpoint, which holds "
                    "them); head: the grasp head's AUC beside a same-size raw-pose classifier (needs --grasps)")
     p.add_argument("--checkpoint", required=True, help="weights file (MODEL.safetensors) or run folder")
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2)")
     p.add_argument("--fingertips", help="fingertip dataset (ae3, head)")
     p.add_argument("--grasps", help="grasp dataset (head)")
-    p.add_argument("--split", default="test", choices=["train", "val", "test", "all"],
+    p.add_argument("--split", default="test", choices=SPLITS,
                    help="which split to score (default test)")
     p.add_argument("--batch-size", type=positive_int, default=256, help="evaluation batch size (default 256)")
     p.add_argument("--json", help="write the metrics as JSON here")

@@ -13,6 +13,10 @@ HELP_TIP = "DATASET.h5:INDEX (a design of a fingertip dataset) or a family name 
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..experiments import PART_SPACES
+    from ..explore import EXPLORERS
+    from ..io import UNITS
+
     p = sub.add_parser(
         "explore", help="find a grasp of a part: PoWER in AE3's latent space (or the raw pose), in MuJoCo",
         description="Encode the part, the fingertip and a top-down prior pose into z_C with the Grammarizer, "
@@ -20,13 +24,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "Stops when 80% of the last 20 episodes succeed (eq. 28) or the budget is spent; prints and writes "
         "the best grasp. Every episode is logged (OUT/episodes.jsonl); --resume continues a killed run.")
     p.add_argument("--target", required=True, help=HELP_TARGET)
-    p.add_argument("--units", choices=("m", "cm", "mm"), default=None, help="units of a mesh file target")
+    p.add_argument("--units", choices=tuple(UNITS), default=None, help="units of a mesh file target")
     p.add_argument("--fingertip", default="flat", help=HELP_TIP + " (default flat)")
     p.add_argument("--weights", default=None,
                    help="AE3 checkpoint or run folder, or a shipped name (grasp-aware, the default; random-pairing)")
-    p.add_argument("--space", choices=("latent", "pose"), default="latent",
+    p.add_argument("--space", choices=PART_SPACES, default="latent",
                    help="search AE3's latent space (default) or the raw pose (the paper's baseline)")
-    p.add_argument("--explorer", choices=("power", "power_paper", "cmaes"), default="power",
+    p.add_argument("--explorer", choices=tuple(EXPLORERS), default="power",
                    help="episodic PoWER (default), the paper's eq. (24) update, or CMA-ES")
     p.add_argument("--budget", type=int, default=200, help="most episodes (default 200)")
     p.add_argument("--environment", default=None, help="rh=50,t=20,irr=0,g=9.81 (default: the target's)")

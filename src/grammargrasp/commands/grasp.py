@@ -104,7 +104,9 @@ def register(subparsers) -> None:
                               description="Run one grasp: approach, close, lift 10 cm, shake, then decay the "
                               "grip to find the least holding force (docs/simulator.md).")
     p.add_argument("--target", required=True, help=HELP_TARGET)
-    p.add_argument("--units", choices=("m", "cm", "mm"), help="units of a mesh file target")
+    from ..io import UNITS
+
+    p.add_argument("--units", choices=tuple(UNITS), help="units of a mesh file target")
     p.add_argument("--fingertip", default="flat", help="DATASET.h5:INDEX or a fingertip family (default flat)")
     p.add_argument("--pose", required=True, help="TCP pose in the target frame: x,y,z,qw,qx,qy,qz (m)")
     p.add_argument("--environment", help="rh=50,t=20,irr=0,g=9.81 (default: the dataset sample's, else these)")

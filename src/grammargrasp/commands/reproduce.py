@@ -46,6 +46,8 @@ SCALES = {
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..parallel import BACKENDS
+
     p = sub.add_parser("reproduce", help="the paper's pipeline end to end, with report.md (quick or full)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scale", choices=tuple(SCALES), default="quick",
@@ -54,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of every stage (default 0)")
     p.add_argument("--workers", type=int, default=2,
                    help="processes for the datasets and the adaptation runs (default 2)")
-    p.add_argument("--backend", choices=("serial", "process", "ray"), default=None,
+    p.add_argument("--backend", choices=BACKENDS, default=None,
                    help="backend of the adaptation runs (default process when --workers > 1)")
     p.add_argument("--address", default=None, help="Ray cluster to join for the adaptation runs (--backend ray)")
     p.set_defaults(func=_reproduce)

@@ -9,6 +9,8 @@ from ..errors import InputError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..voxels import SUPPORTED_GRIDS
+
     p = sub.add_parser(
         "show", help="draw samples (voxels beside the exact mesh) or a gallery of classes to PNG",
         description="Draw target samples of a dataset, voxels beside the exact mesh, or a gallery of one "
@@ -18,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gallery", choices=("targets", "fingertips"), default=None,
                    help="draw one example per class (targets) or per family (fingertips) instead")
     p.add_argument("--mesh", action="store_true", help="gallery: draw exact meshes instead of voxels")
-    p.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="gallery: grid (default 16)")
+    p.add_argument("--grid", type=int, default=16, choices=SUPPORTED_GRIDS, help="gallery: grid (default 16)")
     p.add_argument("--seed", type=int, default=0, help="gallery: random seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("show.png"), help="output PNG (default show.png)")
     p.set_defaults(func=_show)

@@ -11,6 +11,7 @@ from .argtypes import positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from ..adaptation import SPLITS
     from ..parallel import BACKENDS
 
     p = subparsers.add_parser(
@@ -29,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="fingertip families, comma-separated (default flat,v_groove,concave_cylinder)")
     p.add_argument("--seeds", type=positive_int, default=1, help="explorer seeds per part (default 1)")
     p.add_argument("--budget", type=positive_int, default=200, help="episode cap of each run (default 200)")
-    p.add_argument("--split", choices=("test", "val", "train", "all"), default="test",
+    p.add_argument("--split", choices=SPLITS, default="test",
                    help="which split's parts (default test: parts the weights never saw)")
     p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="processes (default: all cores)")
     p.add_argument("--backend", choices=BACKENDS, default="process", help="process (default) or ray")

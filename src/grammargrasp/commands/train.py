@@ -13,11 +13,13 @@ _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_e
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from ..checkpoint import KINDS
+
     p = subparsers.add_parser(
         "train", help="train AE1 (target), AE2 (fingertip + pose) or AE3 (fusion)",
         description="Train one autoencoder; a checkpoint is written every epoch, --resume continues it. "
                     "AE3 needs the trained AE1 and AE2 (kept frozen). See docs/autoencoders.md.")
-    p.add_argument("model", choices=["ae1", "ae2", "ae3"])
+    p.add_argument("model", choices=KINDS)
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2), HDF5")
     p.add_argument("--fingertips", help="fingertip dataset (ae3)")
     p.add_argument("--ae1", default="runs/ae1",

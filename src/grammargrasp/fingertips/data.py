@@ -30,6 +30,8 @@ from .families import FAMILIES, FAMILY_NAMES, MAX_PARAMS, get_family
 from .poses import PoseDistribution, sample_poses
 
 KIND = "fingertips"
+FINGERTIP_GRIDS = (16, 32)
+"""Voxels per side a fingertip dataset may use."""
 POSE_NAMES = ["x_m", "y_m", "z_m", "qw", "qx", "qy", "qz"]
 
 
@@ -53,8 +55,8 @@ class FingertipDataConfig:
     def __post_init__(self) -> None:
         if self.count <= 0:
             raise InputError(f"--count must be positive, got {self.count}")
-        if self.grid not in (16, 32):
-            raise InputError(f"--grid must be 16 or 32, got {self.grid}")
+        if self.grid not in FINGERTIP_GRIDS:
+            raise InputError(f"--grid must be {' or '.join(map(str, FINGERTIP_GRIDS))}, got {self.grid}")
         if self.poses_per_design <= 0:
             raise InputError(f"--poses-per-design must be positive, got {self.poses_per_design}")
         if not 0 <= self.max_amplitude <= MAX_AMPLITUDE:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..environment import Environment
 from ..errors import InputError
-from ..parallel import watch_parent
+from ..parallel import BACKENDS, watch_parent
 from .config import DEFAULT_CONFIG, EpisodeConfig
 from .episode import run_episode, validate_pose
 from .hand import FingertipGeometry, resolve_fingertip
@@ -26,8 +26,6 @@ from .outcome import GraspOutcome
 from .scene import Scene, SimTarget, as_target
 
 log = logging.getLogger(__name__)
-
-BACKENDS = ("serial", "process", "ray")
 
 _WORKER_SCENE: Scene | None = None  # the worker process's scene, set by its pool initializer
 
