@@ -14,7 +14,7 @@ import pytest
 from grammargrasp.dataset import open_dataset
 from grammargrasp.errors import InputError
 from grammargrasp.io import read_target
-from grammargrasp.targets import TargetConfig, generate_targets, make_chunk
+from grammargrasp.targets import PHYS_MASS, TargetConfig, generate_targets, make_chunk
 from grammargrasp.voxels import mass_properties
 
 SMALL = TargetConfig(parts=30, samples=75)
@@ -33,7 +33,7 @@ def test_round_trip_matches_the_generator(tmp_path):
         assert f["samples/voxels"].compression == "gzip"
     s = read_target(out, 10)
     assert np.array_equal(s.voxels, direct["samples/voxels"][10].astype(bool))
-    assert mass_properties(s.mesh, 1240).mass == pytest.approx(s.physical[0], rel=1e-9)
+    assert mass_properties(s.mesh, 1240).mass == pytest.approx(s.physical[PHYS_MASS], rel=1e-9)
     assert not (tmp_path / "t.h5.partial").exists()
 
 

@@ -13,7 +13,7 @@ from grammargrasp.explore import AdaptConfig, StopConfig, run_protocol, summariz
 from grammargrasp.fingertips.data import FingertipDataConfig, generate_fingertips
 from grammargrasp.grasps import GraspDataConfig, generate_grasps
 from grammargrasp.rotations import quat_to_matrix
-from grammargrasp.targets import TargetConfig, generate_targets
+from grammargrasp.targets import PHYS_COM, TargetConfig, generate_targets
 from grammargrasp.train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
 
 TINY = dict(channels=(2, 4, 4), hidden=16, batch_size=8, threads=1)
@@ -349,7 +349,7 @@ def test_learnt_start_is_the_best_expected_score_among_free_proposals_and_bank(w
     placed, _, _ = world.grammarizer.start_candidates(s.voxels[None].astype(np.uint8), s.physical[None],
                                                       s.environment[None], tip.voxels(16)[None].astype(np.uint8))
     bank = world.grammarizer.head.bank.numpy()
-    np.testing.assert_allclose(placed[:, :3] - s.physical[1:4], bank[:, :3], atol=1e-6)  # offsets from the COM
+    np.testing.assert_allclose(placed[:, :3] - s.physical[PHYS_COM], bank[:, :3], atol=1e-6)  # offsets from the COM
     pool = np.concatenate([proposals, finalize_poses(placed.astype(np.float64), 0.2)])
     _, z_t, z_g = encode_task(world.grammarizer, s, tip, s.environment, world.start_pose(task))
     near = start_neighbourhood(pool)

@@ -8,7 +8,7 @@ import trimesh
 
 from grammargrasp.errors import InputError
 from grammargrasp.io import load_mesh, read_binvox, read_target, write_binvox
-from grammargrasp.targets import TargetConfig, generate_targets
+from grammargrasp.targets import PHYS_MASS, TargetConfig, generate_targets
 from grammargrasp.userparts import append_imported, import_mesh, write_imported
 
 
@@ -45,7 +45,7 @@ def test_units_are_converted_on_import(tmp_path, units, factor):
     export_box(tmp_path / "part.stl", size_m / factor)
     part = import_mesh(tmp_path / "part.stl", units)
     assert np.allclose(part.size, size_m)
-    assert part.physical[0] == pytest.approx(1240 * np.prod(size_m), rel=1e-6)  # STL stores float32
+    assert part.physical[PHYS_MASS] == pytest.approx(1240 * np.prod(size_m), rel=1e-6)  # STL stores float32
     assert part.voxels.sum() > 0
 
 
@@ -56,7 +56,7 @@ def test_a_mesh_with_holes_is_repaired_or_voxelized_by_winding_number_and_an_ope
     top = box.face_normals[:, 2] > 0.5
     holed = trimesh.Trimesh(box.vertices, box.faces[~top])  # the top face missing: a flat hole, safely closable
     holed.export(tmp_path / "holed.stl")
-    assert import_mesh(tmp_path / "holed.stl", "cm").physical[0] == pytest.approx(1240 * 0.03**3, rel=1e-6)
+    assert import_mesh(tmp_path / "holed.stl", "cm").physical[PHYS_MASS] == pytest.approx(1240 * 0.03**3, rel=1e-6)
     assert "filling its flat holes" in caplog.text
     # issue 11.7: holes that cannot be filled flat used to be refused ("not a closed solid")
     bent = np.abs(box.face_normals[:, 2]) < 0.5
@@ -65,12 +65,12 @@ def test_a_mesh_with_holes_is_repaired_or_voxelized_by_winding_number_and_an_ope
     part = import_mesh(tmp_path / "bent.stl", "cm")
     assert "bent.stl is not a closed solid (4 boundary edges): voxelized by generalized winding number" in caplog.text
     assert (part.voxels != closed.voxels).sum() <= 3  # nearly the closed box: only the cut corner differs
-    assert part.physical[0] == pytest.approx(closed.physical[0], rel=0.06)
+    assert part.physical[PHYS_MASS] == pytest.approx(closed.physical[PHYS_MASS], rel=0.06)
     sphere = trimesh.creation.icosphere(2, radius=2.0)
     keep = sphere.triangles_center[:, 2] < 1.0  # a sphere scanned without its top: a large, uneven rim
     trimesh.Trimesh(sphere.vertices, sphere.faces[keep]).export(tmp_path / "capless.stl")
     capless = import_mesh(tmp_path / "capless.stl", "cm")
-    assert 0.8 < capless.physical[0] / (1240 * sphere.volume * 1e-6) < 0.95  # the cap is about 16 % of it
+    assert 0.8 < capless.physical[PHYS_MASS] / (1240 * sphere.volume * 1e-6) < 0.95  # the cap is about 16 % of it
     shell = sphere.triangles_center[:, 2] < 0.0  # a hemisphere shell: a bowl or half a ball? ambiguous
     trimesh.Trimesh(sphere.vertices, sphere.faces[shell]).export(tmp_path / "bowl.stl")
     with pytest.raises(InputError, match="not a closed solid .* ambiguous"):

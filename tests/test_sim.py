@@ -23,6 +23,7 @@ from grammargrasp.sim import (
     run_episode,
 )
 from grammargrasp.sim.scene import combined_friction
+from grammargrasp.targets import PHYS_COM, PHYS_MASS, PHYS_MOMENTS
 
 TOP_DOWN = [0.0, 1.0, 0.0, 0.0]  # TCP +z along world -z, fingers closing along world y
 CENTRED = [0.0, 0.0, 0.0, *TOP_DOWN]
@@ -311,7 +312,7 @@ def test_the_simulator_weighs_an_imported_part_at_its_own_density_or_mass(tmp_pa
     pla = import_mesh(tmp_path / "cube.stl", "cm")
     steel = import_mesh(tmp_path / "cube.stl", "cm", density=7850.0)
     by_mass = import_mesh(tmp_path / "cube.stl", "cm", mass=0.3)
-    assert by_mass.physical[0] == pytest.approx(0.3, rel=1e-12)
+    assert by_mass.physical[PHYS_MASS] == pytest.approx(0.3, rel=1e-12)
     with pytest.raises(InputError, match="not both"):
         import_mesh(tmp_path / "cube.stl", "cm", density=7850.0, mass=0.3)
     write_imported(tmp_path / "steel.h5", steel, 16, 0.12)
@@ -321,9 +322,9 @@ def test_the_simulator_weighs_an_imported_part_at_its_own_density_or_mass(tmp_pa
     for part in (pla, steel, by_mass, stored):
         scene = Scene(SimTarget.from_sample(part), "flat")
         m = scene.model
-        assert m.body_mass[scene.part_body] == pytest.approx(part.physical[0], rel=1e-9)
-        np.testing.assert_allclose(m.body_ipos[scene.part_body], part.physical[1:4], atol=1e-9)
-        assert sorted(m.body_inertia[scene.part_body]) == pytest.approx(part.physical[4:7], rel=1e-6)
+        assert m.body_mass[scene.part_body] == pytest.approx(part.physical[PHYS_MASS], rel=1e-9)
+        np.testing.assert_allclose(m.body_ipos[scene.part_body], part.physical[PHYS_COM], atol=1e-9)
+        assert sorted(m.body_inertia[scene.part_body]) == pytest.approx(part.physical[PHYS_MOMENTS], rel=1e-6)
         if part is not stored:
             o = run_episode(scene, CENTRED)
             assert o.success
@@ -340,4 +341,4 @@ def test_a_generated_sample_keeps_the_datasets_density_exactly(tmp_path):
     s = read_target(out, 1)
     assert s.density == 1240.0  # bit for bit: generated datasets simulate as before
     scene = Scene(SimTarget.from_sample(s), "flat")
-    assert scene.model.body_mass[scene.part_body] == pytest.approx(s.physical[0], rel=1e-9)
+    assert scene.model.body_mass[scene.part_body] == pytest.approx(s.physical[PHYS_MASS], rel=1e-9)

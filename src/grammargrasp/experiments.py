@@ -42,6 +42,7 @@ from .io import TargetSample, read_target
 from .rotations import canonical, quat_multiply
 from .sim import GraspEvaluator, SimTarget
 from .sim.hand import HAND_OPENING
+from .targets import PHYS_COM
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +61,7 @@ class Task:
 
 def start_pose(sample: TargetSample) -> np.ndarray:
     """The prior pose both agents start from: top-down, TCP at the part's centre of mass."""
-    return np.concatenate([sample.physical[1:4], TOP_DOWN])
+    return np.concatenate([sample.physical[PHYS_COM], TOP_DOWN])
 
 
 def perturbed_poses(p0: np.ndarray, n: int, rng: np.random.Generator, position_std: float = 0.01,
@@ -229,7 +230,7 @@ def start_proposals(sample: TargetSample, n: int = START_PROPOSALS,
     from .grasps.sampler import SamplerConfig, propose
 
     cfg = SamplerConfig(mix=(0.5, 0.3, 0.0))
-    poses, _ = propose(sample.mesh, sample.physical[1:4], n, np.random.default_rng(seed), cfg, collides=collides)
+    poses, _ = propose(sample.mesh, sample.physical[PHYS_COM], n, np.random.default_rng(seed), cfg, collides=collides)
     return finalize_poses(np.asarray(poses, dtype=np.float64), PoseSpaceConfig().workspace)
 
 

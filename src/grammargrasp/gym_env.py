@@ -43,6 +43,7 @@ from .environment import _RANGES, Environment
 from .explore import RewardConfig, SpaceSample, compute_rewards
 from .fingertips import DEFAULT_GRID, Fingertip
 from .io import TargetSample
+from .targets import N_PHYSICAL, PHYS_COM
 
 MODES = ("pose", "latent")
 """The action spaces: the raw pose about the prior, or a perturbation of z_C."""
@@ -180,11 +181,12 @@ class GraspEnv(gym.Env):
         else:
             lo_env, hi_env = (np.array(v, dtype=np.float32) for v in zip(*(_RANGES[k] for k in (
                 "relative_humidity", "temperature", "irradiance")), strict=True))
-            lo_phys = np.array([0, -np.inf, -np.inf, -np.inf, 0, 0, 0, 0], dtype=np.float32)
+            lo_phys = np.zeros(N_PHYSICAL, dtype=np.float32)  # mass, moments and mu are >= 0
+            lo_phys[PHYS_COM] = -np.inf
             self.observation_space = spaces.Dict({
                 "target_voxels": spaces.MultiBinary([n_t] * 3),
                 "fingertip_voxels": spaces.MultiBinary([self._tip_grid] * 3),
-                "physical": spaces.Box(lo_phys, np.inf, (8,), np.float32),
+                "physical": spaces.Box(lo_phys, np.inf, (N_PHYSICAL,), np.float32),
                 "environment": spaces.Box(lo_env, hi_env, (3,), np.float32),
                 "prior_pose": spaces.Box(-1.0, 1.0, (7,), np.float32),
             })

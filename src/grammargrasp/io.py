@@ -219,7 +219,7 @@ class TargetSample:
     label: int
     source: str
     density: float
-    """Material density, kg/m^3: physical[0] (mass_kg) is density x the mesh's volume. The simulator weighs
+    """Material density, kg/m^3: physical[PHYS_MASS] (kg) is density x the mesh's volume. The simulator weighs
     the part with it, so its mass and inertia are the physical vector's."""
 
 
@@ -229,7 +229,7 @@ def read_target(path: str | Path, index: int) -> TargetSample:
     A generated part's density is the dataset's (all its parts share it); an imported part's is its
     mass over its mesh's volume, since each import may name its own (``--density``, ``--mass``)."""
     from .dataset import open_dataset
-    from .targets import part_mesh
+    from .targets import PHYS_MASS, part_mesh
     from .voxels import mass_properties
 
     with open_dataset(path, "targets", ("samples/voxels", "samples/physical", "parts/class_id")) as f:
@@ -250,7 +250,7 @@ def read_target(path: str | Path, index: int) -> TargetSample:
             if cls >= 0 and "density" in f.attrs:
                 density = float(f.attrs["density"])
             else:
-                density = float(physical[0]) / mass_properties(mesh, 1.0).volume  # physical[0]: mass_kg
+                density = float(physical[PHYS_MASS]) / mass_properties(mesh, 1.0).volume
             return TargetSample(
                 voxels=f["samples/voxels"][index].astype(bool),
                 physical=physical,

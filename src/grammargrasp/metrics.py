@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from .models import FingertipAE, Grammarizer, TargetAE
+from .targets import N_PHYSICAL, PHYS_COM, PHYS_MASS
 
 THRESHOLD = 0.5
 TOLERANCE = 0.05
@@ -102,9 +103,9 @@ def _vector(acc: _Acc, prefix: str, phys: torch.Tensor, env: torch.Tensor, phys_
     for i, name in enumerate(_PHYS):
         if not name.startswith("com"):
             acc.add(f"{prefix}{name}_rel", rel[:, i])
-    acc.add(f"{prefix}com_mm", 1000.0 * (pred[:, 1:4] - true[:, 1:4]).norm(dim=1))
+    acc.add(f"{prefix}com_mm", 1000.0 * (pred[:, PHYS_COM] - true[:, PHYS_COM]).norm(dim=1))
     for i, name in enumerate(["rh", "temperature", "irradiance"]):
-        acc.add(f"{prefix}{name}", err[:, 8 + i])
+        acc.add(f"{prefix}{name}", err[:, N_PHYSICAL + i])
 
 
 def _vector_keys(acc: _Acc, prefix: str, out: str = "") -> dict[str, float]:
@@ -271,7 +272,7 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
             prob, phys, _ = model.decode(model.encode(tg.voxels[k], tg.physical[k], tg.environment[k]))
             for i in range(len(k)):
                 x, p = tg.voxels[k[i]].numpy(), prob[i].numpy()
-                m, mh = float(tg.physical[k[i], 0]), float(phys[i, 0])
+                m, mh = float(tg.physical[k[i], PHYS_MASS]), float(phys[i, PHYS_MASS])
                 cap = f"{caption_iou(x, p)}; mass {m * 1e3:.1f} -> {mh * 1e3:.1f} g"
                 pics.append((f"sample {int(k[i])}", x, p, cap))
     elif kind == "ae2":

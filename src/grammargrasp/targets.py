@@ -20,6 +20,12 @@ from .rotations import quat_to_matrix, random_quaternion
 from .voxels import SUPPORTED_GRIDS, Mesh, cell_centres, mass_properties, supersample_points
 
 PHYSICAL_NAMES = ["mass_kg", "com_x_m", "com_y_m", "com_z_m", "I1_kgm2", "I2_kgm2", "I3_kgm2", "mu"]
+N_PHYSICAL = len(PHYSICAL_NAMES)
+# slots of the physical vector (DESIGN.md): index it as physical[..., PHYS_COM], never by bare numbers
+PHYS_MASS = 0  # mass, kg
+PHYS_COM = slice(1, 4)  # centre of mass (x, y, z) in the target frame, m
+PHYS_MOMENTS = slice(4, 7)  # principal moments I1 <= I2 <= I3, kg m^2
+PHYS_MU = 7  # friction coefficient
 PLA_DENSITY = 1240.0  # kg/m^3 (DESIGN.md)
 
 

@@ -35,7 +35,7 @@ class ImportedPart:
     environment: np.ndarray  # (3,)
     shift: np.ndarray  # applied to centre the part, m
     extent: float  # side of the grid it was voxelized in, m
-    density: float  # kg/m^3: physical[0] (mass_kg) is density x the mesh's volume
+    density: float  # kg/m^3: physical[PHYS_MASS] (kg) is density x the mesh's volume
 
     @property
     def size(self) -> np.ndarray:
@@ -73,7 +73,7 @@ def import_mesh(path: str | Path, units: str | None, grid: int = 16, extent: flo
         density = mass / mass_properties(centred, 1.0).volume
     density = PLA_DENSITY if density is None else float(density)
     props = mass_properties(centred, density)
-    physical = np.concatenate([[props.mass], props.com, props.principal_moments, [friction]])
+    physical = np.concatenate([[props.mass], props.com, props.principal_moments, [friction]])  # PHYSICAL_NAMES
     return ImportedPart(centred, vox, physical, np.asarray(environment, dtype=np.float64), shift, extent, density)
 
 

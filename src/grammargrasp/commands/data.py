@@ -105,13 +105,14 @@ def _targets(args: argparse.Namespace) -> int:
 
 def _import_mesh(args: argparse.Namespace) -> int:
     from ..io import write_binvox
+    from ..targets import PHYS_COM, PHYS_MASS, PHYS_MOMENTS
     from ..userparts import append_imported, import_mesh, write_imported
 
     if args.out is None and args.append is None and args.binvox is None:
         raise InputError("say where the sample goes: --out NEW.h5, --append DATASET.h5 and/or --binvox F.binvox")
     part = import_mesh(args.mesh, args.units, args.grid, args.extent, args.density, args.friction, mass=args.mass)
     size = " x ".join(f"{s * 1000:.1f}" for s in part.size)
-    mass, com, moments = part.physical[0], part.physical[1:4], part.physical[4:7]
+    mass, com, moments = part.physical[PHYS_MASS], part.physical[PHYS_COM], part.physical[PHYS_MOMENTS]
     print(f"{args.mesh}: {size} mm, mass {mass * 1000:.1f} g ({part.density:.0f} kg/m^3), {int(part.voxels.sum())} of "
           f"{args.grid ** 3} voxels occupied, principal moments {', '.join(f'{m:.3e}' for m in moments)} kg m^2")
     summary = {"mesh": str(args.mesh), "size_mm": [round(s * 1000, 3) for s in part.size],

@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_demo(args: argparse.Namespace) -> int:
     from .. import plots
     from ..io import read_target
-    from ..targets import CLASS_NAMES, TargetConfig, generate_targets
+    from ..targets import CLASS_NAMES, PHYS_MASS, PHYS_MOMENTS, TargetConfig, generate_targets
     from .show import target_gallery
 
     out = args.out
@@ -39,9 +39,9 @@ def run_demo(args: argparse.Namespace) -> int:
     for i in (0, 7, 13):
         s = read_target(data, i)
         items.append((f"#{i} {CLASS_NAMES[s.label]}", s.voxels, s.mesh))
-        print(f"    sample {i}: {CLASS_NAMES[s.label]:<34} mass {s.physical[0] * 1000:6.1f} g, "
+        print(f"    sample {i}: {CLASS_NAMES[s.label]:<34} mass {s.physical[PHYS_MASS] * 1000:6.1f} g, "
               f"{int(s.voxels.sum()):4d} of 4096 voxels, principal moments "
-              f"{', '.join(f'{m:.2e}' for m in s.physical[4:7])} kg m^2")
+              f"{', '.join(f'{m:.2e}' for m in s.physical[PHYS_MOMENTS])} kg m^2")
     samples = plots.samples_figure(items, 0.12, out / "samples.png")
     print(f"    pictures: {gallery} (one part per class), {samples} (voxels beside exact meshes)")
     explore_demo(out, data, args.seed)

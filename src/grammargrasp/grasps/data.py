@@ -104,6 +104,7 @@ def grasp_chunk(config: dict, start: int, stop: int, seed: int) -> dict[str, np.
     from ..io import read_target
     from ..sim import GraspEvaluator, SimTarget
     from ..sim.hand import HAND_OPENING
+    from ..targets import PHYS_COM
 
     cfg = GraspDataConfig.from_json(config)
     pairs: dict[str, list] = {k: [] for k in ("pair", "split", "target", "fingertip", "class_id", "family",
@@ -125,7 +126,7 @@ def grasp_chunk(config: dict, start: int, stop: int, seed: int) -> dict[str, np.
         env = Environment.from_vector(sample.environment)
         with GraspEvaluator(SimTarget.from_sample(sample), tip, env,
                             backend="serial") as ev:
-            poses, codes = propose(sample.mesh, sample.physical[1:4], n, rng, cfg.sampler,
+            poses, codes = propose(sample.mesh, sample.physical[PHYS_COM], n, rng, cfg.sampler,
                                    collides=ev.starts_in_collision, variants=cfg.variants)
             outcomes = ev.evaluate(poses)
         for p, c, o in zip(poses, codes, outcomes, strict=True):

@@ -12,9 +12,9 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from ..targets import N_PHYSICAL  # [mass, com_x, com_y, com_z, I1, I2, I3, mu]
 from .layers import VoxelDecoder, VoxelEncoder, check_grid, mlp, quat_canonical, quat_matrix_features
 
-N_PHYSICAL = 8  # [mass, com_x, com_y, com_z, I1, I2, I3, mu]
 N_ENVIRONMENT = 3  # [RH %, T degC, irradiance W/m^2]
 N_POSE = 7  # [x, y, z, qw, qx, qy, qz]
 

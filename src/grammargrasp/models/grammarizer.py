@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..targets import PHYS_COM
 from .autoencoders import FingertipAE, FusionAE, TargetAE
 from .head import GraspHead
 
@@ -152,7 +153,7 @@ class Grammarizer(torch.nn.Module):
         numpy = isinstance(physical, np.ndarray)
         phys = self._t(physical).to(torch.float32)
         bank = head.bank.clone()
-        bank[:, :3] = bank[:, :3] + phys[:, 1:4]  # (K, 7) in the target frame
+        bank[:, :3] = bank[:, :3] + phys[:, PHYS_COM]  # (K, 7) in the target frame
         k = len(bank)
         z_t = self.ae1.encode(self._t(target_voxels), phys, self._t(environment))  # (1, m_T)
         f_g = self.ae2.encode(self._t(fingertip_voxels), bank[:1])[:, : self.ae2.config.shape_latent]

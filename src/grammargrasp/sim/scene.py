@@ -17,7 +17,7 @@ import numpy as np
 from .. import voxels
 from ..environment import Environment
 from ..errors import InputError
-from ..targets import PLA_DENSITY
+from ..targets import PHYS_MU, PLA_DENSITY
 from .config import DEFAULT_CONFIG, EpisodeConfig
 from .hand import (
     CONTACT_SOLIMP,
@@ -53,8 +53,8 @@ class SimTarget:
     @classmethod
     def from_sample(cls, sample, name: str = "target") -> SimTarget:
         """The simulator's part for a target sample (io.TargetSample, userparts.ImportedPart): its mesh,
-        friction (physical[7], mu) and density, so the simulated mass and inertia are its physical vector's."""
-        return cls(sample.mesh, friction=float(sample.physical[7]), density=float(sample.density), name=name)
+        friction (physical[PHYS_MU]) and density, so the simulated mass and inertia are its physical vector's."""
+        return cls(sample.mesh, friction=float(sample.physical[PHYS_MU]), density=float(sample.density), name=name)
 
 
 @dataclass(frozen=True)

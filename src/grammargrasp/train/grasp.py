@@ -39,6 +39,7 @@ from ..models import (
     pose_loss,
     standardiser,
 )
+from ..targets import PHYS_COM
 from .config import AE3Config
 from .data import FingertipArrays, TargetArrays
 from .loop import Job
@@ -199,7 +200,7 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     ae3.set_normalisation(mean, std)
     pick = pos_tr[torch.randperm(len(pos_tr), generator=g_init)[: cfg.bank]]
     bank = g.pose[pick].to(torch.float32).clone()
-    bank[:, :3] -= targets.physical[torch.from_numpy(g.target[pick.numpy()]), 1:4].to(torch.float32)
+    bank[:, :3] -= targets.physical[torch.from_numpy(g.target[pick.numpy()]), PHYS_COM].to(torch.float32)
     if len(bank) < cfg.bank:  # fewer positives than slots: repeat them (the start takes the best anyway)
         bank = bank[torch.arange(cfg.bank) % len(bank)]
     head.bank.copy_(bank)
