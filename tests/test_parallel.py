@@ -116,8 +116,10 @@ def test_workers_exit_when_their_parent_is_killed(pool, tmp_path):
     import time
 
     script = {
-        "simulator": "from grammargrasp.sim import GraspEvaluator, SimTarget, box_mesh\n"
-                     "ev = GraspEvaluator(SimTarget(box_mesh(0.05)), 'flat', backend='process', workers=2)\n"
+        "simulator": "from grammargrasp.fingertips import default_fingertip\n"
+                     "from grammargrasp.sim import GraspEvaluator, SimTarget, box_mesh\n"
+                     "ev = GraspEvaluator(SimTarget(box_mesh(0.05)), default_fingertip('flat'), backend='process',"
+                     " workers=2)\n"
                      "ev.evaluate([[0, 0, 0, 0, 1, 0, 0]] * 2)\n"
                      "pids = [p.pid for p in ev._pool._processes.values()]\n",
         "runner": "import time\nfrom grammargrasp.parallel import map_unordered\n"

@@ -11,7 +11,7 @@ import pytest
 from grammargrasp import voxels
 from grammargrasp.environment import Environment
 from grammargrasp.errors import InputError
-from grammargrasp.fingertips import FAMILY_NAMES
+from grammargrasp.fingertips import FAMILY_NAMES, default_fingertip
 from grammargrasp.sim import (
     EpisodeConfig,
     GraspEvaluator,
@@ -27,11 +27,12 @@ from grammargrasp.targets import PHYS_COM, PHYS_MASS, PHYS_MOMENTS
 
 TOP_DOWN = [0.0, 1.0, 0.0, 0.0]  # TCP +z along world -z, fingers closing along world y
 CENTRED = [0.0, 0.0, 0.0, *TOP_DOWN]
+FLAT = default_fingertip("flat")  # the simulator takes resolved fingertips only
 
 
 @pytest.fixture(scope="module")
 def block_scene() -> Scene:
-    return Scene(SimTarget(box_mesh(0.05)), "flat")
+    return Scene(SimTarget(box_mesh(0.05)), FLAT)
 
 
 def random_poses(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -68,7 +69,7 @@ def test_centred_grasp_across_a_50mm_block_holds(block_scene):
 
 
 def test_grasp_across_more_than_80mm_fails():
-    scene = Scene(SimTarget(box_mesh((0.04, 0.09, 0.04))), "flat")  # 90 mm along the closing axis
+    scene = Scene(SimTarget(box_mesh((0.04, 0.09, 0.04))), FLAT)  # 90 mm along the closing axis
     o = run_episode(scene, CENTRED)
     assert not o.success and o.quality == 0.0
     assert o.failure_reason == "start_in_collision" and o.n_steps == 0
@@ -110,7 +111,7 @@ def test_random_poses_give_no_nan_and_no_crash(block_scene):
 
 @pytest.mark.parametrize("mu", [0.3, 0.8])
 def test_least_holding_force_agrees_with_coulomb(mu):
-    scene = Scene(SimTarget(box_mesh(0.05), friction=mu), "flat")
+    scene = Scene(SimTarget(box_mesh(0.05), friction=mu), FLAT)
     o = run_episode(scene, CENTRED)
     assert o.success
     coulomb = scene.mass_properties.mass * 9.81 / (2 * scene.pad_friction)
@@ -122,7 +123,7 @@ def test_featurenet_part_of_many_boxes_holds_like_coulomb():
 
     spec = targets.sample_part(np.random.default_rng(1), targets.class_id("o_ring"),
                                targets.TargetConfig(parts=1, samples=1))
-    scene = Scene(SimTarget(spec.mesh(), friction=0.4), "flat")
+    scene = Scene(SimTarget(spec.mesh(), friction=0.4), FLAT)
     assert scene.n_boxes > 10  # seams between merged boxes must not snag the pads
     com = scene.mass_properties.com
     o = run_episode(scene, [com[0], com[1], com[2], *TOP_DOWN])
@@ -173,16 +174,16 @@ def test_injected_nan_is_an_unstable_outcome_not_an_exception(block_scene):
 def test_repeated_runs_and_backends_give_identical_outcomes():
     target = SimTarget(box_mesh((0.05, 0.04, 0.03)))
     poses = random_poses(np.random.default_rng(3), 6)
-    serial = evaluate(target, "flat", poses, backend="serial")
-    assert evaluate(target, "flat", poses, backend="serial") == serial
-    assert evaluate(target, "flat", poses, backend="process", workers=2) == serial
-    with GraspEvaluator(target, "flat", backend="process", workers=2) as ev:  # one pool, two batches
+    serial = evaluate(target, FLAT, poses, backend="serial")
+    assert evaluate(target, FLAT, poses, backend="serial") == serial
+    assert evaluate(target, FLAT, poses, backend="process", workers=2) == serial
+    with GraspEvaluator(target, FLAT, backend="process", workers=2) as ev:  # one pool, two batches
         assert ev.evaluate(poses[:3]) == serial[:3] and ev.evaluate(poses) == serial
-    with GraspEvaluator(target, "flat", backend="process", workers=2, start_method="spawn") as ev:
+    with GraspEvaluator(target, FLAT, backend="process", workers=2, start_method="spawn") as ev:
         assert ev.evaluate(poses) == serial  # workers that compile their own scene agree too
     noisy = EpisodeConfig(pose_noise=0.002)
-    a = evaluate(target, "flat", poses, backend="serial", config=noisy, seed=11)
-    assert evaluate(target, "flat", poses, backend="process", workers=2, config=noisy, seed=11) == a
+    a = evaluate(target, FLAT, poses, backend="serial", config=noisy, seed=11)
+    assert evaluate(target, FLAT, poses, backend="process", workers=2, config=noisy, seed=11) == a
 
 
 def test_ray_backend_matches_or_says_what_is_missing():
@@ -191,9 +192,9 @@ def test_ray_backend_matches_or_says_what_is_missing():
         import ray  # noqa: F401
     except ImportError:
         with pytest.raises(InputError, match="ray"):
-            evaluate(target, "flat", poses, backend="ray", workers=2)
+            evaluate(target, FLAT, poses, backend="ray", workers=2)
         return
-    assert evaluate(target, "flat", poses, backend="ray", workers=1) == evaluate(target, "flat", poses,
+    assert evaluate(target, FLAT, poses, backend="ray", workers=1) == evaluate(target, FLAT, poses,
                                                                                     backend="serial")
 
 
@@ -208,7 +209,7 @@ def test_bad_poses_are_input_errors(block_scene, pose, match):
     with pytest.raises(InputError, match=match):
         run_episode(block_scene, pose)
     with pytest.raises(InputError):
-        evaluate(SimTarget(box_mesh(0.05)), "flat", [pose] if len(pose) == 7 else pose, backend="serial")
+        evaluate(SimTarget(box_mesh(0.05)), FLAT, [pose] if len(pose) == 7 else pose, backend="serial")
 
 
 def test_near_unit_quaternions_are_normalised(block_scene):
@@ -226,21 +227,21 @@ def test_the_callers_pose_is_never_written(block_scene):
 
 def test_empty_or_tiny_targets_are_input_errors():
     with pytest.raises(InputError):
-        Scene(voxels.Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)), "flat")
+        Scene(voxels.Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)), FLAT)
     with pytest.raises(InputError):
-        Scene(SimTarget(box_mesh(0.001)), "flat")  # smaller than a 3.75 mm voxel
-    with pytest.raises(InputError):
-        Scene(SimTarget(box_mesh(0.05)), "no_such_fingertip")
+        Scene(SimTarget(box_mesh(0.001)), FLAT)  # smaller than a 3.75 mm voxel
+    with pytest.raises(InputError, match="resolve it first"):  # a reference is resolved before the simulator
+        Scene(SimTarget(box_mesh(0.05)), "flat")
     with pytest.raises(InputError, match="outside"):
-        Scene(SimTarget(box_mesh(0.15)), "flat")
+        Scene(SimTarget(box_mesh(0.15)), FLAT)
     bad = box_mesh(0.05)
     with pytest.raises(InputError, match="do not exist"):
-        Scene(voxels.Mesh(bad.vertices, bad.faces + 100), "flat")
+        Scene(voxels.Mesh(bad.vertices, bad.faces + 100), FLAT)
 
 
 @pytest.mark.parametrize("family", FAMILY_NAMES)
 def test_every_fingertip_family_mounts_and_grasps(block_scene, family):
-    scene = Scene(SimTarget(box_mesh(0.05)), family)
+    scene = Scene(SimTarget(box_mesh(0.05)), default_fingertip(family))
     o = run_episode(scene, CENTRED)
     assert_finite(o)
     assert not o.unstable
@@ -279,6 +280,35 @@ def test_grasp_command_smoke(tmp_path):
     except InputError as exc:  # no EGL on this machine
         pytest.skip(str(exc))
     assert (tmp_path / "g.png").stat().st_size > 1000
+
+
+def test_one_resolver_reads_every_kind_of_target_reference(tmp_path):
+    """box:, a mesh file with units and DATASET.h5:INDEX all go through userparts.resolve_target, and a box is
+    the PLA block with the simulator's default part friction it always was."""
+    import trimesh
+
+    from grammargrasp.sim.scene import DEFAULT_PART_FRICTION
+    from grammargrasp.targets import PHYS_MU, PLA_DENSITY, TargetConfig, generate_targets
+    from grammargrasp.userparts import resolve_target
+
+    box = resolve_target("box:0.04,0.03,0.05")
+    sim, old = SimTarget.from_sample(box, name=box.source), SimTarget(box_mesh((0.04, 0.03, 0.05)), name=box.source)
+    np.testing.assert_array_equal(sim.mesh.vertices, old.mesh.vertices)
+    np.testing.assert_array_equal(sim.mesh.faces, old.mesh.faces)
+    assert (sim.friction, sim.density, sim.name) == (old.friction, old.density, "box:0.04,0.03,0.05")
+    mp = voxels.mass_properties(box.mesh, PLA_DENSITY)
+    assert box.physical[PHYS_MASS] == mp.mass and box.physical[PHYS_MU] == DEFAULT_PART_FRICTION
+    assert box.voxels.shape == (16, 16, 16) and box.voxels.any()
+    assert Environment.from_vector(box.environment) == Environment()  # the lab, as for an imported mesh
+    trimesh.creation.box(extents=(40, 30, 20)).export(tmp_path / "block.stl")
+    part = resolve_target(str(tmp_path / "block.stl"), "mm", grid=32)
+    assert part.voxels.shape == (32, 32, 32) and part.source == str(tmp_path / "block.stl") and part.label == -1
+    generate_targets(tmp_path / "t.h5", TargetConfig(parts=2, samples=2, classes=("chamfer",)), seed=0, progress=False)
+    assert resolve_target(f"{tmp_path / 't.h5'}:1").source == f"{tmp_path / 't.h5'}:1"
+    for bad, message in (("box:x", "bad box target"), ("box:1,2", "one edge or three"), ("box:0", "must be positive"),
+                         (f"{tmp_path / 't.h5'}:one", "must be an integer")):
+        with pytest.raises(InputError, match=message):
+            resolve_target(bad)
 
 
 def test_bench_sim_smoke(tmp_path):
@@ -320,7 +350,7 @@ def test_the_simulator_weighs_an_imported_part_at_its_own_density_or_mass(tmp_pa
     assert stored.density == pytest.approx(7850.0, rel=1e-9)
     forces = []
     for part in (pla, steel, by_mass, stored):
-        scene = Scene(SimTarget.from_sample(part), "flat")
+        scene = Scene(SimTarget.from_sample(part), FLAT)
         m = scene.model
         assert m.body_mass[scene.part_body] == pytest.approx(part.physical[PHYS_MASS], rel=1e-9)
         np.testing.assert_allclose(m.body_ipos[scene.part_body], part.physical[PHYS_COM], atol=1e-9)
@@ -340,5 +370,5 @@ def test_a_generated_sample_keeps_the_datasets_density_exactly(tmp_path):
     out = generate_targets(tmp_path / "t.h5", TargetConfig(parts=2, samples=2), seed=0, progress=False)
     s = read_target(out, 1)
     assert s.density == 1240.0  # bit for bit: generated datasets simulate as before
-    scene = Scene(SimTarget.from_sample(s), "flat")
+    scene = Scene(SimTarget.from_sample(s), FLAT)
     assert scene.model.body_mass[scene.part_body] == pytest.approx(s.physical[PHYS_MASS], rel=1e-9)

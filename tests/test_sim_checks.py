@@ -84,17 +84,19 @@ def test_bench_physics_ablations_quick_shows_what_each_setting_buys(tmp_path):
 def test_scene_overrides_default_to_the_simulator_and_change_only_their_setting():
     import numpy as np
 
+    from grammargrasp.fingertips import default_fingertip
     from grammargrasp.sim import Scene, box_mesh, run_episode
     from grammargrasp.sim.ablations import VARIANTS
     from grammargrasp.sim.scene import SceneOverrides
 
     pose = [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]
-    plain, hooked = Scene(box_mesh(0.04), "flat"), Scene(box_mesh(0.04), "flat", overrides=SceneOverrides())
+    flat = default_fingertip("flat")
+    plain, hooked = Scene(box_mesh(0.04), flat), Scene(box_mesh(0.04), flat, overrides=SceneOverrides())
     assert run_episode(plain, pose) == run_episode(hooked, pose)
-    soft = Scene(box_mesh(0.04), "flat", overrides=VARIANTS["soft_limits"])
+    soft = Scene(box_mesh(0.04), flat, overrides=VARIANTS["soft_limits"])
     np.testing.assert_array_equal(soft.model.geom_solref, plain.model.geom_solref)
     assert not np.array_equal(soft.model.jnt_solref, plain.model.jnt_solref)
-    assert Scene(box_mesh(0.04), "flat", overrides=VARIANTS["one_box_per_voxel"]).n_boxes > plain.n_boxes == 1
+    assert Scene(box_mesh(0.04), flat, overrides=VARIANTS["one_box_per_voxel"]).n_boxes > plain.n_boxes == 1
 
 
 def test_same_seed_gives_the_same_ablation_figures():

@@ -27,15 +27,18 @@ def load_weights(weights: str | Path | None = None) -> Grammarizer:
 
 def grasp(target: TargetSample | str, fingertip: Fingertip | str, pose: np.ndarray | list[float],
           environment: Environment | None = None, render: str | Path | None = None) -> GraspOutcome:
-    """One grasp in MuJoCo: ``target`` (a sample, or ``DATASET.h5:INDEX``) held by ``fingertip`` (a design,
-    a family name such as ``flat``, or ``DATASET.h5:INDEX``) at ``pose`` (TCP ``[x, y, z, qw, qx, qy, qz]``
+    """One grasp in MuJoCo: ``target`` (a sample, or a reference read as on the CLI: ``DATASET.h5:INDEX``, a
+    mesh file with its units guessed, ``box:EDGE``) held by ``fingertip`` (a design, a family name such as
+    ``flat``, or ``DATASET.h5:INDEX``) at ``pose`` (TCP ``[x, y, z, qw, qx, qy, qz]``
     in the target frame, m), under ``environment`` (default: the sample's own). ``render``: also write a
     picture (.png) or an animation (.gif) of it."""
     from .environment import Environment
-    from .experiments import target_sample
+    from .fingertips import resolve_fingertip
     from .sim import GraspEvaluator, Scene, SimTarget
+    from .userparts import resolve_target
 
-    sample = target_sample(target) if isinstance(target, str) else target
+    sample = resolve_target(target) if isinstance(target, str) else target
+    fingertip = resolve_fingertip(fingertip) if isinstance(fingertip, str) else fingertip
     env = environment or Environment.from_vector(sample.environment)
     part = SimTarget.from_sample(sample, name=sample.source)
     if render is not None:

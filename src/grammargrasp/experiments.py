@@ -527,15 +527,3 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
                          episodes=result.episodes, success_rate=float(np.mean(result.successes)) if result.successes
                          else 0.0, reached_at=result.reached_at, wall_time_s=result.wall_time_s)
 
-
-def target_sample(spec: str, units: str | None = None, grid: int = 16) -> TargetSample:
-    """A target from ``DATASET.h5:INDEX`` or a mesh file (imported at ``grid``^3, lab environment)."""
-    from .io import parse_dataset_ref
-    from .userparts import import_mesh
-
-    ref = parse_dataset_ref(spec)
-    if ref is not None:
-        return read_target(*ref)
-    part = import_mesh(spec, units, grid=grid)
-    return TargetSample(voxels=part.voxels.astype(bool), physical=part.physical, environment=part.environment,
-                        mesh=part.mesh, label=-1, source=spec, density=part.density)

@@ -337,9 +337,9 @@ def _target(target: TargetSample | str | None, grid: int) -> TargetSample | None
     if target is None or isinstance(target, TargetSample):
         return target
     if isinstance(target, str | Path):
-        from .experiments import target_sample
+        from .userparts import resolve_target
 
-        return target_sample(str(target), grid=grid)
+        return resolve_target(str(target), grid=grid)
     raise InputError(f"GraspEnv target must be a TargetSample or DATASET.h5:INDEX, got {type(target).__name__}")
 
 

@@ -262,14 +262,3 @@ def read_target(path: str | Path, index: int) -> TargetSample:
             )
         except (OSError, KeyError) as exc:
             raise InputError(f"{path} is damaged or truncated ({exc.__class__.__name__}): regenerate it") from None
-
-
-def parse_dataset_ref(ref: str) -> tuple[str, int] | None:
-    """``'DATASET.h5:INDEX'`` -> (path, index); anything else -> None."""
-    head, sep, tail = ref.rpartition(":")
-    if sep and head.lower().endswith((".h5", ".hdf5")):
-        try:
-            return head, int(tail)
-        except ValueError:
-            raise InputError(f"{ref!r}: the index after ':' must be an integer") from None
-    return None

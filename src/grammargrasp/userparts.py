@@ -1,4 +1,6 @@
-"""A user's CAD part as a target sample: voxels and physical vector, standalone or appended.
+"""A user's CAD part as a target sample: voxels and physical vector, standalone or appended; and
+:func:`resolve_target`, the one reading of a target reference (``DATASET.h5:INDEX``, a mesh file,
+``box:...``) that every command and the API use.
 
 The mesh is centred on the target grid by its bounding box (no rotation), voxelized exactly by ray
 parity, and its mass properties come from the mesh itself at the given density (or at the density that
@@ -18,11 +20,13 @@ import numpy as np
 from .atomic import atomic_output
 from .dataset import create_dataset, open_dataset, write_attrs
 from .errors import InputError
-from .io import load_mesh
+from .io import TargetSample, load_mesh, read_target
 from .targets import PLA_DENSITY, TargetConfig, dataset_attrs
 from .voxels import Mesh, mass_properties, voxelize_mesh
 
 DEFAULT_ENVIRONMENT = (50.0, 20.0, 0.0)  # RH %, degC, W/m^2: an indoor lab
+TARGET_HELP = "DATASET.h5:INDEX, a mesh file (STL/OBJ/PLY, with --units), or box:EDGE / box:X,Y,Z (m)"
+"""What :func:`resolve_target` reads, for a command's ``--help``."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,43 @@ def import_mesh(path: str | Path, units: str | None, grid: int = 16, extent: flo
     props = mass_properties(centred, density)
     physical = np.concatenate([[props.mass], props.com, props.principal_moments, [friction]])  # PHYSICAL_NAMES
     return ImportedPart(centred, vox, physical, np.asarray(environment, dtype=np.float64), shift, extent, density)
+
+
+def resolve_target(spec: str, units: str | None = None, grid: int = 16) -> TargetSample:
+    """The target a reference names (DESIGN.md CLI conventions): sample INDEX of ``DATASET.h5:INDEX``; a mesh
+    file in ``units`` (imported at ``grid``^3, PLA, lab environment); or ``box:EDGE`` / ``box:X,Y,Z``, a box of
+    those edges in metres centred on the grid (PLA, the simulator's default part friction, lab environment)."""
+    if spec.startswith("box:"):
+        return _box_target(spec, grid)
+    head, sep, tail = spec.rpartition(":")
+    if sep and head.lower().endswith((".h5", ".hdf5")):
+        try:
+            index = int(tail)
+        except ValueError:
+            raise InputError(f"{spec!r}: the index after ':' must be an integer") from None
+        return read_target(head, index)
+    part = import_mesh(spec, units, grid=grid)
+    return TargetSample(voxels=part.voxels.astype(bool), physical=part.physical, environment=part.environment,
+                        mesh=part.mesh, label=-1, source=spec, density=part.density)
+
+
+def _box_target(spec: str, grid: int, extent: float = 0.12) -> TargetSample:
+    """``box:EDGE`` or ``box:X,Y,Z`` (m) as a target sample; a box that does not fit the grid is the
+    simulator's to refuse, as for any target."""
+    from .sim.scene import DEFAULT_PART_FRICTION, box_mesh
+
+    try:
+        edges = [float(v) for v in spec[4:].split(",")]
+    except ValueError:
+        raise InputError(f"bad box target {spec!r}: use box:0.05 or box:0.05,0.04,0.03 (metres)") from None
+    if len(edges) not in (1, 3):
+        raise InputError(f"bad box target {spec!r}: give one edge or three (metres)")
+    mesh = box_mesh(edges[0] if len(edges) == 1 else tuple(edges))
+    props = mass_properties(mesh, PLA_DENSITY)
+    physical = np.concatenate([[props.mass], props.com, props.principal_moments, [DEFAULT_PART_FRICTION]])
+    return TargetSample(voxels=voxelize_mesh(mesh, extent, grid), physical=physical,
+                        environment=np.asarray(DEFAULT_ENVIRONMENT, dtype=np.float64), mesh=mesh, label=-1,
+                        source=spec, density=PLA_DENSITY)
 
 
 def _rows(part: ImportedPart) -> dict[str, np.ndarray]:

@@ -45,11 +45,13 @@ def bench_poses(n: int, rng: np.random.Generator) -> np.ndarray:
 def bench_sim(out: str | Path | None = None, episodes: int = 200, seed: int = 0,
               fingertip: str = "flat") -> dict[str, object]:
     """Measure the simulator; write the figures as JSON to ``out`` when given and return them."""
+    from ..fingertips import resolve_fingertip
+
     config = EpisodeConfig()
-    target = bench_target(seed)
+    target, tip = bench_target(seed), resolve_fingertip(fingertip)
     poses = bench_poses(episodes, np.random.default_rng(seed))
     t0 = time.perf_counter()
-    scene = Scene(target, fingertip, config=config)
+    scene = Scene(target, tip, config=config)
     compile_s = time.perf_counter() - t0
     run_episode(scene, poses[0])  # warm-up
     wall = raw = 0.0
@@ -64,7 +66,7 @@ def bench_sim(out: str | Path | None = None, episodes: int = 200, seed: int = 0,
         successes += o.success
     serial_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    with GraspEvaluator(target, fingertip, backend="process", workers=2, config=config) as ev:
+    with GraspEvaluator(target, tip, backend="process", workers=2, config=config) as ev:
         ev.evaluate(poses[:2])  # start both workers
         startup_s = time.perf_counter() - t0
         t0 = time.perf_counter()

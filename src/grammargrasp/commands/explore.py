@@ -8,7 +8,6 @@ from pathlib import Path
 
 from ..atomic import atomic_output
 
-HELP_TARGET = "DATASET.h5:INDEX, or a mesh file (STL/OBJ/PLY) with --units"
 HELP_TIP = "DATASET.h5:INDEX (a design of a fingertip dataset) or a family name such as flat, v_groove"
 
 
@@ -16,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from ..experiments import PART_SPACES
     from ..explore import EXPLORERS
     from ..io import UNITS
+    from ..userparts import TARGET_HELP
 
     p = sub.add_parser(
         "explore", help="find a grasp of a part: PoWER in AE3's latent space (or the raw pose), in MuJoCo",
@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "then let PoWER perturb z_C; every decoded pose is executed in MuJoCo on the true part and fingertip. "
         "Stops when 80% of the last 20 episodes succeed (eq. 28) or the budget is spent; prints and writes "
         "the best grasp. Every episode is logged (OUT/episodes.jsonl); --resume continues a killed run.")
-    p.add_argument("--target", required=True, help=HELP_TARGET)
+    p.add_argument("--target", required=True, help=TARGET_HELP)
     p.add_argument("--units", choices=tuple(UNITS), default=None, help="units of a mesh file target")
     p.add_argument("--fingertip", default="flat", help=HELP_TIP + " (default flat)")
     p.add_argument("--weights", default=None,
@@ -48,9 +48,10 @@ def explore_command(args: argparse.Namespace) -> dict:
     from .. import weights
     from ..environment import Environment
     from ..errors import InputError
-    from ..experiments import explore_part, target_sample
+    from ..experiments import explore_part
     from ..fingertips import resolve_fingertip
     from ..runfolder import check_same_settings
+    from ..userparts import resolve_target
 
     if args.budget <= 0:
         raise InputError(f"--budget must be positive, got {args.budget}")
@@ -59,7 +60,7 @@ def explore_command(args: argparse.Namespace) -> dict:
     if args.space == "latent":
         grammarizer, _ = weights.load(args.weights)
         grid = grammarizer.ae1.config.grid_n
-    sample = target_sample(args.target, args.units, grid)
+    sample = resolve_target(args.target, args.units, grid)
     tip = resolve_fingertip(args.fingertip)
     env = Environment.parse(args.environment) if args.environment else None
     log = args.out / "episodes.jsonl"

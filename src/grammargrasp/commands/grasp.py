@@ -13,33 +13,6 @@ from ..atomic import atomic_output
 from ..environment import Environment
 from ..errors import InputError
 
-HELP_TARGET = "DATASET.h5:INDEX, a mesh file (STL/OBJ/PLY, with --units), or box:EDGE / box:X,Y,Z (m)"
-
-
-def load_target(spec: str, units: str | None = None):
-    """(SimTarget, environment vector or None) from a target argument of the CLI conventions."""
-    from ..io import parse_dataset_ref
-    from ..sim import SimTarget, box_mesh
-
-    if spec.startswith("box:"):
-        try:
-            edges = [float(v) for v in spec[4:].split(",")]
-        except ValueError:
-            raise InputError(f"bad box target {spec!r}: use box:0.05 or box:0.05,0.04,0.03 (metres)") from None
-        if len(edges) not in (1, 3):
-            raise InputError(f"bad box target {spec!r}: give one edge or three (metres)")
-        return SimTarget(box_mesh(edges[0] if len(edges) == 1 else tuple(edges)), name=spec), None
-    ref = parse_dataset_ref(spec)
-    if ref is not None:
-        from ..io import read_target
-
-        sample = read_target(*ref)
-        return SimTarget.from_sample(sample, name=sample.source), sample.environment
-    from ..userparts import import_mesh
-
-    part = import_mesh(spec, units)
-    return SimTarget.from_sample(part, name=spec), None
-
 
 def parse_pose(text: str) -> list[float]:
     """``x,y,z,qw,qx,qy,qz`` -> 7 floats (validated later by the simulator)."""
@@ -55,17 +28,15 @@ def parse_pose(text: str) -> list[float]:
 def grasp(target: str, fingertip: str, pose: str, environment: str | None = None, units: str | None = None,
           render: str | None = None, json_path: str | None = None) -> dict[str, object]:
     """Run one grasp from CLI-style arguments; returns the outcome dict (plus the inputs)."""
-    from ..sim import Scene, run_episode
+    from ..fingertips import resolve_fingertip
+    from ..sim import Scene, SimTarget, run_episode
+    from ..userparts import resolve_target
 
-    tgt, env_vec = load_target(target, units)
-    if environment is not None:
-        env = Environment.parse(environment)
-    elif env_vec is not None:
-        env = Environment.from_vector(env_vec)
-    else:
-        env = Environment()
+    sample = resolve_target(target, units)
+    tgt = SimTarget.from_sample(sample, name=sample.source)
+    env = Environment.parse(environment) if environment is not None else Environment.from_vector(sample.environment)
     p = parse_pose(pose)
-    scene = Scene(tgt, fingertip, env)
+    scene = Scene(tgt, resolve_fingertip(fingertip), env)
     if render:
         from ..sim.render import render_episode
 
@@ -100,12 +71,13 @@ def summary(r: dict[str, object]) -> str:
 
 
 def register(subparsers) -> None:
+    from ..io import UNITS
+    from ..userparts import TARGET_HELP
+
     p = subparsers.add_parser("grasp", help="run one grasp in the MuJoCo simulator and print its outcome",
                               description="Run one grasp: approach, close, lift 10 cm, shake, then decay the "
                               "grip to find the least holding force (docs/simulator.md).")
-    p.add_argument("--target", required=True, help=HELP_TARGET)
-    from ..io import UNITS
-
+    p.add_argument("--target", required=True, help=TARGET_HELP)
     p.add_argument("--units", choices=tuple(UNITS), help="units of a mesh file target")
     p.add_argument("--fingertip", default="flat", help="DATASET.h5:INDEX or a fingertip family (default flat)")
     p.add_argument("--pose", required=True, help="TCP pose in the target frame: x,y,z,qw,qx,qy,qz (m)")

@@ -13,12 +13,12 @@
 from .config import DEFAULT_CONFIG, EpisodeConfig
 from .episode import run_episode, validate_pose
 from .evaluate import BACKENDS, GraspEvaluator, evaluate
-from .hand import FingertipGeometry, flat_pad, resolve_fingertip
+from .hand import FingertipGeometry, fingertip_geometry, flat_pad
 from .outcome import GraspOutcome, quality_terms
 from .scene import PLA_DENSITY, Scene, SimTarget, box_mesh
 
 __all__ = [
     "BACKENDS", "DEFAULT_CONFIG", "PLA_DENSITY", "EpisodeConfig", "FingertipGeometry", "GraspEvaluator", "GraspOutcome",
-    "Scene", "SimTarget", "box_mesh", "evaluate", "flat_pad", "quality_terms", "resolve_fingertip",
+    "Scene", "SimTarget", "box_mesh", "evaluate", "fingertip_geometry", "flat_pad", "quality_terms",
     "run_episode", "validate_pose",
 ]

@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
+from ..fingertips import default_fingertip
 from .checks import TOP_DOWN, coulomb_ratio, near_top_poses, run_timed
 from .config import DEFAULT_CONFIG
 from .episode import run_episode
@@ -168,11 +169,11 @@ def impratio_ablation(rng: np.random.Generator, config: AblationsConfig = Ablati
     """The same tilted top grasps of the light block at every impratio: ejections (part spin above
     ``eject_speed_rad_s``), unstable outcomes, creep in the hold, and a centred grasp's least holding force."""
     target = SimTarget(box_mesh(config.block_m), name="block")
-    com = Scene(target, "flat").mass_properties.com
+    com = Scene(target, default_fingertip("flat")).mass_properties.com
     poses = near_top_poses(rng, config.impratio_poses, com)
     out: dict[str, object] = {"impratio_poses": config.impratio_poses}
     for imp in config.impratios:
-        scene = Scene(target, "flat", config=replace(DEFAULT_CONFIG, impratio=imp))
+        scene = Scene(target, default_fingertip("flat"), config=replace(DEFAULT_CONFIG, impratio=imp))
         figures = _pose_batch(scene, poses, config.eject_speed_rad_s, f"impratio {imp:g}", progress)
         centred = run_episode(scene, _centred(scene))
         figures["centred_force_N"] = centred.least_holding_force_N
@@ -193,7 +194,7 @@ def armature_ablation(rng: np.random.Generator, config: AblationsConfig = Ablati
     poses = None
     out: dict[str, object] = {"armature_poses": config.armature_poses, "armature_light_kg": config.armature_kg}
     for name, overrides in variants.items():
-        scene = Scene(target, "flat", overrides=overrides)
+        scene = Scene(target, default_fingertip("flat"), overrides=overrides)
         if poses is None:
             poses = near_top_poses(rng, config.armature_poses, scene.mass_properties.com)
         figures = _pose_batch(scene, poses, config.eject_speed_rad_s, f"armature {name}", progress)
@@ -211,17 +212,17 @@ def contact_ablation(rng: np.random.Generator, config: AblationsConfig = Ablatio
     simulator's own limit; over tilted top grasps of the light block, the deepest penetrations."""
     target = SimTarget(box_mesh(config.squeeze_edge_m), name="block")
     light = SimTarget(box_mesh(config.block_m), name="light block")
-    poses = near_top_poses(rng, config.contact_poses, Scene(light, "flat").mass_properties.com)
+    poses = near_top_poses(rng, config.contact_poses, Scene(light, default_fingertip("flat")).mass_properties.com)
     lifted = replace(DEFAULT_CONFIG, max_penetration=config.squeeze_max_penetration_m)
     out: dict[str, object] = {"contacts_edge_m": config.squeeze_edge_m,
                               "contacts_grip_force_N": DEFAULT_CONFIG.grip_force,
                               "contacts_depth_limit_mm": 1e3 * config.squeeze_max_penetration_m}
     for name, key in (("default", "stiff"), ("default_contacts", "mujoco_default")):
-        scene = Scene(target, "flat", config=lifted, overrides=VARIANTS[name])
+        scene = Scene(target, default_fingertip("flat"), config=lifted, overrides=VARIANTS[name])
         o, probe = _probed(scene, _centred(scene), penetrations=True)
         close = probe.pen.get("close", [math.nan] * 3)
         whole = np.max(list(probe.pen.values()), axis=0) if probe.pen else [math.nan] * 3
-        plain = run_episode(Scene(target, "flat", overrides=VARIANTS[name]), _centred(scene))
+        plain = run_episode(Scene(target, default_fingertip("flat"), overrides=VARIANTS[name]), _centred(scene))
         out.update({f"contacts_{key}_close_hand_part_mm": 1e3 * close[0],
                     f"contacts_{key}_close_part_table_mm": 1e3 * close[2],
                     f"contacts_{key}_peak_hand_part_mm": 1e3 * whole[0],
@@ -230,7 +231,7 @@ def contact_ablation(rng: np.random.Generator, config: AblationsConfig = Ablatio
                     f"contacts_{key}_lifted_limit_outcome": _reason(o),
                     f"contacts_{key}_lifted_limit_force_N": o.least_holding_force_N,
                     f"contacts_{key}_outcome": _reason(plain)})
-        tilted = Scene(light, "flat", config=lifted, overrides=VARIANTS[name])
+        tilted = Scene(light, default_fingertip("flat"), config=lifted, overrides=VARIANTS[name])
         peaks = []  # (hand-part, part-table) per episode that ran, m
         for pose in tqdm(poses, desc=f"contacts {key}", disable=not progress, leave=False):
             o, probe = _probed(tilted, pose, penetrations=True)
@@ -295,7 +296,7 @@ def voxel_box_ablation(rng: np.random.Generator, config: AblationsConfig = Ablat
     out: dict[str, object] = {"voxel_edge_m": config.voxel_edge_m, "voxel_episodes": config.voxel_episodes}
     for name in ("default", "one_box_per_voxel"):
         t0 = time.perf_counter()
-        scene = Scene(target, "flat", overrides=VARIANTS[name])
+        scene = Scene(target, default_fingertip("flat"), overrides=VARIANTS[name])
         compile_s = time.perf_counter() - t0
         wall, forces, reasons = 0.0, [], []
         for off in tqdm(offsets, desc=f"voxel boxes {name}", disable=not progress, leave=False):

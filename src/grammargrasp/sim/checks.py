@@ -25,6 +25,7 @@ from tqdm import tqdm
 from .. import voxels
 from ..environment import Environment
 from ..features import CLASS_NAMES
+from ..fingertips import default_fingertip
 from ..rotations import canonical, quat_multiply, random_quaternion
 from .episode import run_episode
 from .evaluate import GraspEvaluator
@@ -85,8 +86,6 @@ def coulomb_ratio(scene: Scene, outcome: GraspOutcome) -> float:
 
 
 def _flat_pad(friction: float):
-    from ..fingertips import default_fingertip
-
     return replace(default_fingertip("flat"), friction=friction)
 
 
@@ -132,7 +131,7 @@ def featurenet_classes(rng: np.random.Generator, config: ChecksConfig = ChecksCo
     ratios, boxes, missed = {}, {}, []
     for name in tqdm(config.classes, desc="featurenet classes", disable=not progress, leave=False):
         spec = targets.sample_part(rng, targets.class_id(name), tconf)
-        scene = Scene(SimTarget(spec.mesh(), friction=config.class_friction, name=name), "flat")
+        scene = Scene(SimTarget(spec.mesh(), friction=config.class_friction, name=name), default_fingertip("flat"))
         boxes[name] = scene.n_boxes
         o = run_episode(scene, _centred(scene))
         ratios[name] = coulomb_ratio(scene, o)

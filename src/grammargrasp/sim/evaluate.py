@@ -21,7 +21,7 @@ from ..errors import InputError
 from ..parallel import BACKENDS, watch_parent
 from .config import DEFAULT_CONFIG, EpisodeConfig
 from .episode import run_episode, validate_pose
-from .hand import FingertipGeometry, resolve_fingertip
+from .hand import FingertipGeometry, fingertip_geometry
 from .outcome import GraspOutcome
 from .scene import Scene, SimTarget, as_target
 
@@ -46,7 +46,7 @@ class GraspEvaluator:
             raise InputError(f"unknown backend {backend!r}: choose one of {', '.join(BACKENDS)}")
         self.config, self.backend = config, backend
         self.environment = environment or Environment()
-        self.target, self.tip = as_target(target), resolve_fingertip(fingertip, config.fingertip_grid)
+        self.target, self.tip = as_target(target), fingertip_geometry(fingertip, config.fingertip_grid)
         self.workers = max(1, workers or os.cpu_count() or 1)
         if backend == "process" and self.workers == 1:
             self.backend = "serial"

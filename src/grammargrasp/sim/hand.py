@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .. import voxels
+from .. import fingertips, voxels
 from ..errors import InputError
 from ..fingertips.design import FINGERTIP_EXTENT
 from ..fingertips.families import MOUNT_Y
@@ -93,19 +93,17 @@ def flat_pad(friction: float = 1.0) -> FingertipGeometry:
     return FingertipGeometry("flat", centres, halves, friction)
 
 
-def resolve_fingertip(spec: object, n: int = FINGERTIP_GRID) -> FingertipGeometry:
-    """A FingertipGeometry from a geometry, a ``fingertips.Fingertip``, or a name / ``DATASET.h5:INDEX``.
+def fingertip_geometry(spec: object, n: int = FINGERTIP_GRID) -> FingertipGeometry:
+    """The collision boxes of a resolved fingertip: a geometry (kept as is), a ``fingertips.Fingertip`` or a
+    design with ``mesh`` and ``friction`` (voxelized at ``n`` cells per side of the fingertip grid).
 
-    Designs are voxelized at ``n`` cells per side of the fingertip grid; a given geometry is kept as is.
+    A name or ``DATASET.h5:INDEX`` is resolved before the simulator, by ``fingertips.resolve_fingertip``.
     """
     if isinstance(spec, FingertipGeometry):
         return spec
-    from .. import fingertips  # the fingertip registry (imported late: it pulls in more modules)
-
     if isinstance(spec, str):
-        from ..fingertips.data import resolve_fingertip as lookup
-
-        spec = lookup(spec)
+        raise InputError(f"fingertip {spec!r} is a reference, not a design: resolve it first with "
+                         "fingertips.resolve_fingertip")
     if isinstance(spec, fingertips.Fingertip):
         centres, halves = fingertips.collision_boxes(spec, n)
         if len(centres) == 0:
@@ -113,7 +111,7 @@ def resolve_fingertip(spec: object, n: int = FINGERTIP_GRID) -> FingertipGeometr
         return FingertipGeometry(spec.family, centres, halves, float(spec.friction))
     if hasattr(spec, "mesh") and hasattr(spec, "friction"):
         return fingertip_from_mesh(spec.mesh, float(spec.friction), str(getattr(spec, "name", "design")), n)
-    raise InputError(f"cannot use {type(spec).__name__} as a fingertip: give a registry name or a Fingertip")
+    raise InputError(f"cannot use {type(spec).__name__} as a fingertip: give a Fingertip or a FingertipGeometry")
 
 
 def add_hand(spec: mujoco.MjSpec, tip: FingertipGeometry, *, contype: int, conaffinity: int,

@@ -26,7 +26,7 @@ from .hand import (
     FINGER_STROKE,
     FingertipGeometry,
     add_hand,
-    resolve_fingertip,
+    fingertip_geometry,
 )
 
 DEFAULT_PART_FRICTION = 0.4  # PLA, 3D printed, at the reference environment (targets.TargetConfig default)
@@ -106,13 +106,18 @@ def combined_friction(mu_a: float, mu_b: float, factor: float) -> float:
 
 
 class Scene:
-    """A compiled MuJoCo model and data for one (target, fingertip), reused across poses."""
+    """A compiled MuJoCo model and data for one (target, fingertip), reused across poses.
+
+    Both come resolved: a SimTarget (or a bare voxels.Mesh) and a ``fingertips.Fingertip`` (or a
+    FingertipGeometry); a reference string is resolved before, by ``userparts.resolve_target`` and
+    ``fingertips.resolve_fingertip``.
+    """
 
     def __init__(self, target: object, fingertip: object, environment: Environment | None = None,
                  config: EpisodeConfig = DEFAULT_CONFIG, overrides: SceneOverrides = DEFAULT_OVERRIDES) -> None:
         self.target = as_target(target)
         self.overrides = overrides
-        self.tip: FingertipGeometry = resolve_fingertip(fingertip, config.fingertip_grid)
+        self.tip: FingertipGeometry = fingertip_geometry(fingertip, config.fingertip_grid)
         self.config = config
         mesh = self.target.mesh
         if mesh.faces.size == 0 or mesh.vertices.size == 0:
