@@ -41,6 +41,8 @@ from .fingertips import Fingertip, load_fingertip
 from .io import TargetSample, read_target
 from .rotations import canonical, quat_multiply
 from .sim import GraspEvaluator, SimTarget
+from .sim.hand import HAND_OPENING
+from .targets import PHYS_COM
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +61,7 @@ class Task:
 
 def start_pose(sample: TargetSample) -> np.ndarray:
     """The prior pose both agents start from: top-down, TCP at the part's centre of mass."""
-    return np.concatenate([sample.physical[1:4], TOP_DOWN])
+    return np.concatenate([sample.physical[PHYS_COM], TOP_DOWN])
 
 
 def perturbed_poses(p0: np.ndarray, n: int, rng: np.random.Generator, position_std: float = 0.01,
@@ -228,7 +230,7 @@ def start_proposals(sample: TargetSample, n: int = START_PROPOSALS,
     from .grasps.sampler import SamplerConfig, propose
 
     cfg = SamplerConfig(mix=(0.5, 0.3, 0.0))
-    poses, _ = propose(sample.mesh, sample.physical[1:4], n, np.random.default_rng(seed), cfg, collides=collides)
+    poses, _ = propose(sample.mesh, sample.physical[PHYS_COM], n, np.random.default_rng(seed), cfg, collides=collides)
     return finalize_poses(np.asarray(poses, dtype=np.float64), PoseSpaceConfig().workspace)
 
 
@@ -432,9 +434,6 @@ def make_agents(world: TaskWorld, names: tuple[str, ...] | list[str] = DEFAULT_A
 
 # --- one part, one fingertip: what `grammargrasp explore` runs -----------------------------------
 
-HAND_OPENING = 0.080  # m, 2 x 40 mm stroke
-
-
 def min_width(mesh) -> float:
     """Smallest width of the part over the directions of its face normals and 2,000 more: the narrowest way
     the jaws could take it (a convex solid's least width lies along a face normal or between edges)."""
@@ -479,6 +478,10 @@ class ExploreResult:
     """Wall time of the search."""
 
 
+PART_SPACES = ("latent", "pose")
+"""The search spaces of :func:`explore_part` (of ``explore.SPACES``): AE3's latent space, or the raw pose."""
+
+
 def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space: str = "latent",
                  explorer: str = "power", budget: int = 200, seed: int = 0, environment: Environment | None = None,
                  log_path: str | Path | None = None, resume: bool = False, backend: str = "serial",
@@ -503,7 +506,7 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
     elif space == "pose":
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
     else:
-        raise InputError(f"unknown space {space!r}: use latent or pose")
+        raise InputError(f"unknown space {space!r}: use {' or '.join(PART_SPACES)}")
     target = SimTarget.from_sample(sample)
     seen: list[tuple[float, list, dict]] = []  # (quality, pose, outcome) of this process's episodes
 
@@ -524,15 +527,3 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
                          episodes=result.episodes, success_rate=float(np.mean(result.successes)) if result.successes
                          else 0.0, reached_at=result.reached_at, wall_time_s=result.wall_time_s)
 
-
-def target_sample(spec: str, units: str | None = None, grid: int = 16) -> TargetSample:
-    """A target from ``DATASET.h5:INDEX`` or a mesh file (imported at ``grid``^3, lab environment)."""
-    from .io import parse_dataset_ref
-    from .userparts import import_mesh
-
-    ref = parse_dataset_ref(spec)
-    if ref is not None:
-        return read_target(*ref)
-    part = import_mesh(spec, units, grid=grid)
-    return TargetSample(voxels=part.voxels.astype(bool), physical=part.physical, environment=part.environment,
-                        mesh=part.mesh, label=-1, source=spec, density=part.density)

@@ -13,6 +13,10 @@ PAPER_PARTS, PAPER_SAMPLES = 24_000, 140_000
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..io import UNITS
+    from ..targets import PLA_DENSITY
+    from ..voxels import SUPPORTED_GRIDS
+
     p = sub.add_parser("data", help="make the target and fingertip datasets, import your own part",
                        description="Make the HDF5 datasets the autoencoders train on (docs/formats.md).")
     dsub = p.add_subparsers(dest="data_command", metavar="DATASET", required=True)
@@ -27,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "the paper's size)")
     t.add_argument("--parts", type=int, default=None, help="distinct parts (default: count x 24/140, i.e. "
                    "24,000 for the paper's 140,000 samples)")
-    t.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="cells per side (default 16)")
+    t.add_argument("--grid", type=int, default=16, choices=SUPPORTED_GRIDS, help="cells per side (default 16)")
     t.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
     t.add_argument("--supersample", type=int, default=0, help="also store the occupied fraction per cell, "
                    "from S^3 sub-samples (default 0: off)")
@@ -46,12 +50,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "generalized winding number, with a warning). Writes a one-sample dataset (--out), appends it to an existing "
         "dataset (--append), and/or writes a binvox file (--binvox).")
     m.add_argument("mesh", type=Path, help="PART.stl / .obj / .ply")
-    m.add_argument("--units", choices=("m", "cm", "mm"), default=None,
+    m.add_argument("--units", choices=tuple(UNITS), default=None,
                    help="units of the file (guessed from its size, with a warning, if omitted)")
-    m.add_argument("--grid", type=int, default=16, choices=(16, 32, 64), help="cells per side (default 16)")
+    m.add_argument("--grid", type=int, default=16, choices=SUPPORTED_GRIDS, help="cells per side (default 16)")
     m.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
     material = m.add_mutually_exclusive_group()
-    material.add_argument("--density", type=float, default=None, help="kg/m^3 (default 1240, PLA)")
+    material.add_argument("--density", type=float, default=None, help=f"kg/m^3 (default {PLA_DENSITY:g}, PLA)")
     material.add_argument("--mass", type=float, default=None,
                           help="the part's mass in kg, instead of --density (density = mass / volume)")
     m.add_argument("--friction", type=float, default=0.4, help="surface friction coefficient (default 0.4)")
@@ -95,13 +99,14 @@ def _targets(args: argparse.Namespace) -> int:
 
 def _import_mesh(args: argparse.Namespace) -> int:
     from ..io import write_binvox
+    from ..targets import PHYS_COM, PHYS_MASS, PHYS_MOMENTS
     from ..userparts import append_imported, import_mesh, write_imported
 
     if args.out is None and args.append is None and args.binvox is None:
         raise InputError("say where the sample goes: --out NEW.h5, --append DATASET.h5 and/or --binvox F.binvox")
     part = import_mesh(args.mesh, args.units, args.grid, args.extent, args.density, args.friction, mass=args.mass)
     size = " x ".join(f"{s * 1000:.1f}" for s in part.size)
-    mass, com, moments = part.physical[0], part.physical[1:4], part.physical[4:7]
+    mass, com, moments = part.physical[PHYS_MASS], part.physical[PHYS_COM], part.physical[PHYS_MOMENTS]
     print(f"{args.mesh}: {size} mm, mass {mass * 1000:.1f} g ({part.density:.0f} kg/m^3), {int(part.voxels.sum())} of "
           f"{args.grid ** 3} voxels occupied, principal moments {', '.join(f'{m:.3e}' for m in moments)} kg m^2")
     summary = {"mesh": str(args.mesh), "size_mm": [round(s * 1000, 3) for s in part.size],

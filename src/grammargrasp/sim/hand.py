@@ -17,14 +17,17 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .. import voxels
+from .. import fingertips, voxels
 from ..errors import InputError
+from ..fingertips.design import FINGERTIP_EXTENT
+from ..fingertips.families import MOUNT_Y
 
 HAND_MASS = 0.73  # kg, whole hand with fingers (Franka Emika data sheet)
 FINGER_MASS = 0.015  # kg each, finger with fingertip
 FLANGE_TO_TCP = 0.1034  # m
 FLANGE_TO_FINGER_BASE = 0.0584  # m
 FINGER_STROKE = 0.040  # m per finger
+HAND_OPENING = 2 * FINGER_STROKE  # m, widest jaw opening (80 mm)
 GRIP_FORCE_CONTINUOUS = 70.0  # N
 GRIP_FORCE_PEAK = 140.0  # N
 PALM_HALF = (0.0315, 0.102, FLANGE_TO_FINGER_BASE / 2)  # m half sizes: ~63 x 204 x 58 mm housing
@@ -41,9 +44,7 @@ CONTACT_SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
 MUJOCO_SOLREF = (0.02, 1.0)  # MuJoCo's own defaults (contacts and limits); only sim/ablations.py uses them
 MUJOCO_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 
-FINGERTIP_EXTENT = 0.04  # m, side of the fingertip grid (docs/formats.md)
 FINGERTIP_GRID = 16
-MOUNT_Y = 0.010  # m, mounting plane of the fingertip frame
 
 
 @dataclass(frozen=True)
@@ -92,19 +93,17 @@ def flat_pad(friction: float = 1.0) -> FingertipGeometry:
     return FingertipGeometry("flat", centres, halves, friction)
 
 
-def resolve_fingertip(spec: object, n: int = FINGERTIP_GRID) -> FingertipGeometry:
-    """A FingertipGeometry from a geometry, a ``fingertips.Fingertip``, or a name / ``DATASET.h5:INDEX``.
+def fingertip_geometry(spec: object, n: int = FINGERTIP_GRID) -> FingertipGeometry:
+    """The collision boxes of a resolved fingertip: a geometry (kept as is), a ``fingertips.Fingertip`` or a
+    design with ``mesh`` and ``friction`` (voxelized at ``n`` cells per side of the fingertip grid).
 
-    Designs are voxelized at ``n`` cells per side of the fingertip grid; a given geometry is kept as is.
+    A name or ``DATASET.h5:INDEX`` is resolved before the simulator, by ``fingertips.resolve_fingertip``.
     """
     if isinstance(spec, FingertipGeometry):
         return spec
-    from .. import fingertips  # the fingertip registry (imported late: it pulls in more modules)
-
     if isinstance(spec, str):
-        from ..fingertips.data import resolve_fingertip as lookup
-
-        spec = lookup(spec)
+        raise InputError(f"fingertip {spec!r} is a reference, not a design: resolve it first with "
+                         "fingertips.resolve_fingertip")
     if isinstance(spec, fingertips.Fingertip):
         centres, halves = fingertips.collision_boxes(spec, n)
         if len(centres) == 0:
@@ -112,7 +111,7 @@ def resolve_fingertip(spec: object, n: int = FINGERTIP_GRID) -> FingertipGeometr
         return FingertipGeometry(spec.family, centres, halves, float(spec.friction))
     if hasattr(spec, "mesh") and hasattr(spec, "friction"):
         return fingertip_from_mesh(spec.mesh, float(spec.friction), str(getattr(spec, "name", "design")), n)
-    raise InputError(f"cannot use {type(spec).__name__} as a fingertip: give a registry name or a Fingertip")
+    raise InputError(f"cannot use {type(spec).__name__} as a fingertip: give a Fingertip or a FingertipGeometry")
 
 
 def add_hand(spec: mujoco.MjSpec, tip: FingertipGeometry, *, contype: int, conaffinity: int,

@@ -17,6 +17,7 @@ import numpy as np
 from .. import voxels
 from ..environment import Environment
 from ..errors import InputError
+from ..targets import PHYS_MU, PLA_DENSITY
 from .config import DEFAULT_CONFIG, EpisodeConfig
 from .hand import (
     CONTACT_SOLIMP,
@@ -25,10 +26,9 @@ from .hand import (
     FINGER_STROKE,
     FingertipGeometry,
     add_hand,
-    resolve_fingertip,
+    fingertip_geometry,
 )
 
-PLA_DENSITY = 1240.0  # kg/m^3 (DESIGN.md)
 DEFAULT_PART_FRICTION = 0.4  # PLA, 3D printed, at the reference environment (targets.TargetConfig default)
 
 # collision bits: part collides with table and hand; the hand with table and part, never itself
@@ -53,8 +53,8 @@ class SimTarget:
     @classmethod
     def from_sample(cls, sample, name: str = "target") -> SimTarget:
         """The simulator's part for a target sample (io.TargetSample, userparts.ImportedPart): its mesh,
-        friction (physical[7], mu) and density, so the simulated mass and inertia are its physical vector's."""
-        return cls(sample.mesh, friction=float(sample.physical[7]), density=float(sample.density), name=name)
+        friction (physical[PHYS_MU]) and density, so the simulated mass and inertia are its physical vector's."""
+        return cls(sample.mesh, friction=float(sample.physical[PHYS_MU]), density=float(sample.density), name=name)
 
 
 @dataclass(frozen=True)
@@ -106,13 +106,18 @@ def combined_friction(mu_a: float, mu_b: float, factor: float) -> float:
 
 
 class Scene:
-    """A compiled MuJoCo model and data for one (target, fingertip), reused across poses."""
+    """A compiled MuJoCo model and data for one (target, fingertip), reused across poses.
+
+    Both come resolved: a SimTarget (or a bare voxels.Mesh) and a ``fingertips.Fingertip`` (or a
+    FingertipGeometry); a reference string is resolved before, by ``userparts.resolve_target`` and
+    ``fingertips.resolve_fingertip``.
+    """
 
     def __init__(self, target: object, fingertip: object, environment: Environment | None = None,
                  config: EpisodeConfig = DEFAULT_CONFIG, overrides: SceneOverrides = DEFAULT_OVERRIDES) -> None:
         self.target = as_target(target)
         self.overrides = overrides
-        self.tip: FingertipGeometry = resolve_fingertip(fingertip, config.fingertip_grid)
+        self.tip: FingertipGeometry = fingertip_geometry(fingertip, config.fingertip_grid)
         self.config = config
         mesh = self.target.mesh
         if mesh.faces.size == 0 or mesh.vertices.size == 0:
