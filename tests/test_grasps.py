@@ -7,9 +7,9 @@ import json
 import h5py
 import numpy as np
 import pytest
+from conftest import tiny_datasets
 
 from grammargrasp.errors import InputError
-from grammargrasp.fingertips.data import FingertipDataConfig, generate_fingertips
 from grammargrasp.grasps import (
     FAILURES,
     GraspDataConfig,
@@ -22,7 +22,6 @@ from grammargrasp.grasps import (
     top_down_poses,
 )
 from grammargrasp.rotations import quat_to_matrix
-from grammargrasp.targets import TargetConfig, generate_targets
 from grammargrasp.voxels import Mesh
 
 
@@ -35,11 +34,7 @@ def _box(a=0.05, b=0.03, c=0.04) -> Mesh:
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    d = tmp_path_factory.mktemp("grasps")
-    t = generate_targets(d / "t.h5", TargetConfig(parts=24, samples=48, edge_range=(0.04, 0.055)), seed=3,
-                         progress=False)
-    f = generate_fingertips(d / "f.h5", FingertipDataConfig(count=12, poses_per_design=2), seed=3, progress=False)
-    return {"targets": t, "fingertips": f, "dir": d}
+    return tiny_datasets(tmp_path_factory.mktemp("grasps"), parts=24, samples=48, designs=12, poses=2, seed=3)
 
 
 def test_antipodal_candidates_close_across_the_part_and_never_come_from_below():

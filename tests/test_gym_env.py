@@ -9,13 +9,12 @@ import warnings
 import gymnasium as gym  # the optional extra grammargrasp[gym]; the [test] extra installs it
 import numpy as np
 import pytest
+from conftest import tiny_datasets
 from gymnasium.utils.env_checker import check_env
 
 from grammargrasp.errors import InputError
-from grammargrasp.fingertips import FingertipDataConfig, generate_fingertips
 from grammargrasp.gym_env import ENV_ID, GraspEnv, GraspEnvConfig
 from grammargrasp.io import read_target
-from grammargrasp.targets import TargetConfig, generate_targets
 
 HOLDS = 2
 """The fixture's target sample that the flat fingertip holds at the top-down prior pose (docs/api.md)."""
@@ -23,11 +22,7 @@ HOLDS = 2
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    d = tmp_path_factory.mktemp("gym")
-    t = generate_targets(d / "t.h5", TargetConfig(parts=8, samples=8, edge_range=(0.04, 0.055)), seed=1,
-                         progress=False)
-    f = generate_fingertips(d / "f.h5", FingertipDataConfig(count=4, poses_per_design=1), seed=1, progress=False)
-    return {"targets": t, "fingertips": f}
+    return tiny_datasets(tmp_path_factory.mktemp("gym"), parts=8, samples=8, designs=4, poses=1, seed=1)
 
 
 def checked(env, allowed: tuple[str, ...] = ()) -> list[str]:
