@@ -34,9 +34,10 @@ from .models import (
     TargetAEConfig,
 )
 from .output import library_versions, write_bytes, write_json
+from .registry import MODEL_KINDS
 
 FORMAT_VERSION = 1
-KINDS = ("ae1", "ae2", "ae3")
+KINDS = MODEL_KINDS
 
 
 def build_model(kind: str, architecture: dict) -> torch.nn.Module:

@@ -39,6 +39,7 @@ from .explore import (
 )
 from .fingertips import Fingertip, load_fingertip
 from .io import TargetSample, read_target
+from .registry import PART_SPACES
 from .rotations import canonical, quat_multiply
 from .sim import GraspEvaluator, SimTarget
 from .sim.hand import HAND_OPENING
@@ -478,8 +479,6 @@ class ExploreResult:
     """Wall time of the search."""
 
 
-PART_SPACES = ("latent", "pose")
-"""The search spaces of :func:`explore_part` (of ``explore.SPACES``): AE3's latent space, or the raw pose."""
 
 
 def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space: str = "latent",

@@ -18,12 +18,12 @@ import numpy as np
 import torch
 
 from .models import FingertipAE, Grammarizer, TargetAE
+from .registry import EVAL_SPLITS
 from .targets import N_PHYSICAL, PHYS_COM, PHYS_MASS
 
 THRESHOLD = 0.5
 TOLERANCE = 0.05
-SPLITS = ("train", "val", "test", "all")
-"""The splits a checkpoint can be scored on (``all``: the whole dataset)."""
+SPLITS = EVAL_SPLITS
 _PHYS = ["mass", "com_x", "com_y", "com_z", "I1", "I2", "I3", "mu"]
 
 

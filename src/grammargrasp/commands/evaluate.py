@@ -8,8 +8,8 @@ from .argtypes import positive_int
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ..checkpoint import KINDS
-    from ..metrics import SPLITS
+    from ..registry import EVAL_SPLITS as SPLITS
+    from ..registry import MODEL_KINDS as KINDS
 
     p = subparsers.add_parser(
         "evaluate", help="reconstruction metrics of a trained AE1, AE2 or AE3",

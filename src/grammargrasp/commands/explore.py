@@ -12,9 +12,9 @@ HELP_TIP = "DATASET.h5:INDEX (a design of a fingertip dataset) or a family name 
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from ..experiments import PART_SPACES
     from ..explore import EXPLORERS
     from ..io import UNITS
+    from ..registry import PART_SPACES
     from ..userparts import TARGET_HELP
 
     p = sub.add_parser(

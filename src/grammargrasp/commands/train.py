@@ -13,7 +13,7 @@ _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_e
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ..checkpoint import KINDS
+    from ..registry import MODEL_KINDS as KINDS
 
     p = subparsers.add_parser(
         "train", help="train AE1 (target), AE2 (fingertip + pose) or AE3 (fusion)",

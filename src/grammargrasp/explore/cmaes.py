@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-import cma
 import numpy as np
 
 from ..errors import InputError
@@ -71,6 +70,8 @@ class CMAES:
         self._start(x0, s0)
 
     def _start(self, x0: np.ndarray, s0: np.ndarray) -> None:
+        import cma  # here, not at import: cma pulls in scipy.stats and matplotlib (seconds for every CLI call)
+
         self.x0, self.s0 = x0.copy(), s0.copy()
         self.history: list[dict[str, Any]] = []
         self._randn = _Randn()
