@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from grammargrasp.errors import InputError
-from grammargrasp.parallel import RunsFailed, check_backend, map_unordered
+from grammargrasp.parallel import RunsFailed, check_backend, map_unordered, next_item
 
 
 def square(x: int) -> int:
@@ -62,6 +62,36 @@ def test_a_worker_that_dies_twice_is_reported_and_the_rest_delivered():
             got.append(r)
     assert err.value.names == ["run 1"]
     assert {0, 2, 3} <= set(got)  # an innocent run in flight with it may be retried, never lost
+
+
+def worker_pid(item: tuple[int, float]) -> int:
+    import time
+
+    time.sleep(item[1])
+    return os.getpid()
+
+
+def test_next_item_prefers_a_key_the_worker_has_met_then_the_queue_order():
+    keys = ["a", "b", "a", "c", "b"]
+    queue = [1, 3, 2, 4]
+    assert next_item(queue, keys, {"a"}) == 2 and queue == [1, 3, 4]
+    assert next_item(queue, keys, {"b"}) == 1 and queue == [3, 4]
+    assert next_item(queue, keys, {"z"}) == 3 and queue == [4]  # nothing met: the first left
+
+
+def test_affinity_every_item_comes_back_and_the_first_items_go_to_both_workers():
+    items = [(0, 0.3), (1, 0.3)] + [(k, 0.01) for k in (0, 1) for _ in range(3)]
+    got = list(map_unordered(worker_pid, items, "process", 2, affinity=lambda it: it[0]))
+    assert sorted(it for it, _ in got) == sorted(items)
+    first = {it: pid for it, pid in got if it[1] == 0.3}
+    assert first[(0, 0.3)] != first[(1, 0.3)]
+
+
+def test_with_affinity_a_free_worker_still_takes_other_keys():
+    """One key only: both workers run it (no worker idles while items are left)."""
+    items = [(0, 0.2)] * 6
+    pids = {pid for _, pid in map_unordered(worker_pid, items, "process", 2, affinity=lambda it: it[0])}
+    assert len(pids) == 2
 
 
 def test_backend_arguments_are_checked():

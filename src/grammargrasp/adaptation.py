@@ -242,7 +242,9 @@ def run_experiment(spec: WorldSpec, config: AdaptExperiment, out: Path, training
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=f"adapt ({backend}, {workers} worker(s))",
                unit="run", disable=not progress)
     try:
-        for job, rec in map_unordered(run_job, todo, backend, workers, describe=lambda j: j.name, address=address):
+        # affinity: a worker keeps to the pairs it has met, so each task is anchored by one worker only
+        for job, rec in map_unordered(run_job, todo, backend, workers, describe=lambda j: j.name, address=address,
+                                      affinity=lambda j: j.pair_index):
             done[job.key] = rec
             with open(records_file, "a") as f:
                 f.write(record_line(rec))

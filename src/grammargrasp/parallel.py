@@ -6,10 +6,10 @@ so results never depend on scheduling; the caller writes them in a fixed order.
 
 - ``serial``: one after another in this process.
 - ``process``: ``workers`` processes, forked on Linux while this process has not imported torch (fast
-  to start), spawned otherwise (a fork of a process with live torch/OpenMP threads can deadlock). At
-  most ``workers`` items are in flight, so when a worker dies the items it may have held
-  are known: each is retried once on a fresh pool, then reported failed. A worker exits when its parent
-  dies (it polls its parent's pid), so a ``kill -9`` of the command leaves no orphans.
+  to start), spawned otherwise (a fork of a process with live torch/OpenMP threads can deadlock). Each
+  worker holds one item at a time, chosen here (by ``affinity`` where given), so when a worker dies the
+  item it held is known: it is retried once on a fresh worker, then reported failed. A worker exits
+  when its parent dies (it polls its parent's pid), so a ``kill -9`` of the command leaves no orphans.
 - ``ray``: tasks on a Ray cluster (``address="auto"`` joins a running one, None starts a local
   instance). Ray retries a task once if its worker dies (``max_retries=1``); exceptions raised by the
   task itself are not retried.
@@ -24,7 +24,7 @@ import logging
 import os
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Hashable, Iterable, Iterator
 from typing import Any
 
 from .errors import InputError
@@ -83,9 +83,15 @@ def _named(exc: BaseException, name: str) -> InputError:
 
 def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], backend: str = "serial", workers: int = 1,
                   describe: Callable[[Any], str] = str, address: str | None = None,
-                  initializer: Callable[[], None] | None = None) -> Iterator[tuple[Any, Any]]:
+                  initializer: Callable[[], None] | None = None,
+                  affinity: Callable[[Any], Hashable] | None = None) -> Iterator[tuple[Any, Any]]:
     """Yield ``(item, fn(item))`` for every item as it finishes (module docstring). ``fn`` and the items
-    must pickle for the process and ray backends; ``initializer`` runs once in each worker process."""
+    must pickle for the process and ray backends; ``initializer`` runs once in each worker process.
+
+    ``affinity(item)`` (process backend): items with the same key go, where possible, to the worker that
+    already ran one of them, so what a worker caches for that key (for ``adapt``: a pair's anchored latent
+    spaces and compiled scenes) is built once. A free worker takes the first item in ``items`` order whose
+    key it has seen, else the first item left; so no worker idles while items are left."""
     check_backend(backend, workers, address)
     items = list(items)
     if backend == "serial" or (backend == "process" and workers == 1 and initializer is None):
@@ -96,57 +102,73 @@ def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], backend: str =
                 raise _named(exc, describe(it)) from None
         return
     if backend == "process":
-        yield from _process_map(fn, items, workers, describe, initializer)
+        yield from _process_map(fn, items, workers, describe, initializer, affinity)
     else:
         yield from _ray_map(fn, items, describe, address, initializer)
 
 
-def _process_map(fn, items, workers, describe, initializer):
+def next_item(queue: list[int], keys: list, seen: set) -> int:
+    """Pop and return the first index of ``queue`` whose key a worker has ``seen``, else the first index."""
+    for pos, i in enumerate(queue):
+        if keys[i] in seen:
+            return queue.pop(pos)
+    return queue.pop(0)
+
+
+def _process_map(fn, items, workers, describe, initializer, affinity):
+    """One single-process pool per worker slot, so each item's worker is chosen here (for ``affinity``)
+    and a worker that dies takes down only its own item, which is retried once on a fresh worker."""
     import multiprocessing as mp
+    import sys
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    attempts = {i: 0 for i in range(len(items))}
-    pending = list(range(len(items)))
-    failed: list[str] = []
-    import sys
-
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") and "torch" not in sys.modules else "spawn")
-    while pending:
-        broken: list[int] = []
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(os.getpid(), initializer)) as ex:
-            queue, running = list(pending), {}
-            pending = []
-            while queue or running:
-                while queue and len(running) < workers and not broken:
-                    i = queue.pop(0)
-                    attempts[i] += 1
-                    running[ex.submit(fn, items[i])] = i
-                if not running:
+    keys = [affinity(it) for it in items] if affinity is not None else [None] * len(items)
+    attempts = [0] * len(items)
+    queue = list(range(len(items)))
+    pools: list[ProcessPoolExecutor | None] = [None] * workers
+    seen: list[set] = [set() for _ in range(workers)]
+    running: dict = {}
+    failed: list[str] = []
+
+    try:
+        while queue or running:
+            busy = {slot for slot, _ in running.values()}
+            for slot in range(workers):
+                if not queue:
                     break
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    i = running.pop(fut)
-                    try:
-                        result = fut.result()
-                    except BrokenProcessPool:
-                        broken.append(i)
-                        continue
-                    except InputError as exc:
-                        raise _named(exc, describe(items[i])) from None
-                    yield items[i], result
-                if broken:  # the pool is unusable: collect what was in flight and start a fresh one
-                    broken += list(running.values())
-                    running.clear()
-                    pending = queue
-                    break
-        for i in broken:
-            if attempts[i] >= 2:
-                failed.append(describe(items[i]))
-            else:
-                log.warning("a worker died during run %s: retrying it once", describe(items[i]))
-                pending.insert(0, i)
+                if slot in busy:
+                    continue
+                if pools[slot] is None:
+                    pools[slot] = ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_init,
+                                                      initargs=(os.getpid(), initializer))
+                    seen[slot] = set()
+                i = next_item(queue, keys, seen[slot]) if affinity is not None else queue.pop(0)
+                attempts[i] += 1
+                seen[slot].add(keys[i])
+                running[pools[slot].submit(fn, items[i])] = (slot, i)
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in done:
+                slot, i = running.pop(fut)
+                try:
+                    result = fut.result()
+                except BrokenProcessPool:
+                    pools[slot].shutdown(wait=False)
+                    pools[slot] = None
+                    if attempts[i] >= 2:
+                        failed.append(describe(items[i]))
+                    else:
+                        log.warning("a worker died during run %s: retrying it once", describe(items[i]))
+                        queue.insert(0, i)
+                    continue
+                except InputError as exc:
+                    raise _named(exc, describe(items[i])) from None
+                yield items[i], result
+    finally:
+        for pool in pools:
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
     if failed:
         raise RunsFailed(failed)
 
