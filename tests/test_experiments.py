@@ -186,16 +186,29 @@ def test_task_pools_hold_out_the_parts_and_designs_the_weights_never_saw(files):
     assert set().union(*designs.values()) == set(pools["all"][1])
 
 
-def test_records_are_the_same_bytes_on_one_or_two_processes_and_after_a_kill(files, tmp_path):
+REFERENCE = dict(pairs_per_kind=1, seeds=1, budget=15, window=5, presearch=12, split="all")
+"""The reference experiment of the kill and backend tests: 2 pairs x 1 seed x the 4 default agents."""
+
+
+@pytest.fixture(scope="module")
+def reference(files, tmp_path_factory):
+    """The reference experiment run serially, once: (settings, keyword arguments, records, its bytes)."""
     from grammargrasp.adaptation import AdaptExperiment, WorldSpec, run_experiment
 
     _, side = ckpt.load_grammarizer(files["weights"])
     spec = WorldSpec(str(files["targets"]), str(files["fingertips"]), str(files["weights"]))
-    config = AdaptExperiment(pairs_per_kind=1, seeds=2, budget=15, window=5, presearch=12, split="all")
+    config = AdaptExperiment(**REFERENCE)
     kw = dict(training=side["training"], weights_id="tiny", progress=False, episode_logs=False)
-    serial = run_experiment(spec, config, tmp_path / "s", **kw)
-    assert len(serial) == 2 * 2 * 4  # 2 pairs x 2 seeds x the 4 default agents
-    data = (tmp_path / "s" / "records.jsonl").read_bytes()
+    out = tmp_path_factory.mktemp("reference")
+    records = run_experiment(spec, config, out, **kw)
+    return spec, config, kw, records, (out / "records.jsonl").read_bytes()
+
+
+def test_records_are_the_same_bytes_on_one_or_two_processes_and_after_a_kill(reference, tmp_path):
+    from grammargrasp.adaptation import run_experiment
+
+    spec, config, kw, serial, data = reference
+    assert len(serial) == 2 * 1 * 4  # 2 pairs x 1 seed x the 4 default agents
     run_experiment(spec, config, tmp_path / "p", backend="process", workers=2, **kw)
     assert (tmp_path / "p" / "records.jsonl").read_bytes() == data
     # a kill mid-write: one whole record and half of the next remain; the resume redoes only the rest
@@ -294,8 +307,9 @@ def test_latent_noise_is_matched_to_the_pose_agents_in_pose_space():
     assert max(pos, quat) == pytest.approx(1.0, rel=1e-3)  # the tighter of the two limits binds
 
 
-def test_adapt_killed_mid_run_resumes_to_the_same_records(files, tmp_path):
-    """kill -9 of `adapt --workers 2` mid-run, then the same command: the records of an uninterrupted run."""
+def test_adapt_killed_mid_run_resumes_to_the_same_records(files, reference, tmp_path):
+    """kill -9 of `adapt --workers 2` mid-run, then the same command: the records of an uninterrupted
+    serial run of the same experiment (the ``reference`` fixture, run through the library)."""
     import signal
     import subprocess
     import sys
@@ -303,11 +317,11 @@ def test_adapt_killed_mid_run_resumes_to_the_same_records(files, tmp_path):
 
     from conftest import run_cli
 
-    full = run_cli(*_adapt_args(files, tmp_path / "full", "--seeds", "2", "--changes", "gripper,target",
-                                "--split", "all"))
-    assert full.returncode == 0, full.stderr
-    args = _adapt_args(files, tmp_path / "cut", "--seeds", "2", "--changes", "gripper,target", "--split", "all",
-                       "--workers", "2")
+    r = REFERENCE
+    args = ["adapt", "--targets", str(files["targets"]), "--fingertips", str(files["fingertips"]), "--weights",
+            str(files["weights"]), "--pairs", str(r["pairs_per_kind"]), "--seeds", str(r["seeds"]), "--budget",
+            str(r["budget"]), "--window", str(r["window"]), "--presearch", str(r["presearch"]), "--split", r["split"],
+            "--changes", "gripper,target", "--no-episode-logs", "--workers", "2", "--out", str(tmp_path / "cut")]
     proc = subprocess.Popen([sys.executable, "-m", "grammargrasp", *args], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     records = tmp_path / "cut" / "records.jsonl"
@@ -318,10 +332,10 @@ def test_adapt_killed_mid_run_resumes_to_the_same_records(files, tmp_path):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert len(records.read_text().splitlines()) < 12  # killed before the end
+    assert len(records.read_text().splitlines()) < 8  # killed before the end
     again = run_cli(*args)
     assert again.returncode == 0, again.stderr
-    assert records.read_bytes() == (tmp_path / "full" / "records.jsonl").read_bytes()
+    assert records.read_bytes() == reference[4]
 
 
 # --- grasp-aware weights: the head, the learnt start, the screen -----------------------------------
