@@ -72,10 +72,29 @@ def voxelize_mesh(mesh: Mesh, extent: float, n: int, chunk: int = 2048) -> np.nd
     """
     if mesh.faces.size == 0:
         raise InputError("mesh has no faces: give a closed, non-empty triangle mesh")
-    h = extent / n
     c = cell_centres_1d(extent, n)
-    tri = mesh.vertices[mesh.faces]  # (F, 3, 3)
+    lo = np.full(2, -extent / 2)
+    column, z, _ = z_crossings(mesh.vertices[mesh.faces], lo, np.full(2, extent / n), (c, c), chunk)
     hits = np.zeros((n * n, n + 1), dtype=np.int64)
+    np.add.at(hits, (column, np.searchsorted(c, z)), 1)  # bin: number of cell centres below the crossing
+    # crossings above centre k = sum over bins m > k
+    above = np.cumsum(hits[:, ::-1], axis=1)[:, ::-1][:, 1:]  # (n*n, n)
+    return (above % 2 == 1).reshape(n, n, n)
+
+
+def z_crossings(tri: np.ndarray, lo: np.ndarray, pitch: np.ndarray, centres: tuple[np.ndarray, np.ndarray],
+                chunk: int = 2048) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where rays along +z cross the triangles (T, 3, 3) of a mesh: (C,) column, height and facing.
+
+    The rays run through the column centres ``centres`` = (x (nx,), y (ny,)) of a lattice with lower
+    corner ``lo`` (2,) and cell ``pitch`` (2,), each shifted by :data:`_RAY_SHIFT` of a cell; column
+    ``i * ny + j`` is the ray at (x[i], y[j]). Facing is +1 where the triangle faces up (its xy
+    projection is counter-clockwise), -1 where it faces down, so the winding number of a closed mesh
+    just above a crossing is the sum of -facing over the crossings up to it.
+    """
+    cx, cy = centres
+    nx, ny = len(cx), len(cy)
+    out: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     for start in range(0, len(tri), chunk):
         t = tri[start : start + chunk]
         x, y, z = t[..., 0], t[..., 1], t[..., 2]  # (T, 3) each
@@ -84,19 +103,19 @@ def voxelize_mesh(mesh: Mesh, extent: float, n: int, chunk: int = 2048) -> np.nd
         if not keep.any():
             continue
         x, y, z, area = x[keep], y[keep], z[keep], area[keep]
-        # candidate columns: index ranges of cell centres inside each triangle's xy bounding box
-        i0 = np.clip(np.floor((x.min(1) + extent / 2) / h - 0.5).astype(int), 0, n - 1)
-        i1 = np.clip(np.ceil((x.max(1) + extent / 2) / h - 0.5).astype(int), 0, n - 1)
-        j0 = np.clip(np.floor((y.min(1) + extent / 2) / h - 0.5).astype(int), 0, n - 1)
-        j1 = np.clip(np.ceil((y.max(1) + extent / 2) / h - 0.5).astype(int), 0, n - 1)
+        # candidate columns: index ranges of column centres inside each triangle's xy bounding box
+        i0 = np.clip(np.floor((x.min(1) - lo[0]) / pitch[0] - 0.5).astype(int), 0, nx - 1)
+        i1 = np.clip(np.ceil((x.max(1) - lo[0]) / pitch[0] - 0.5).astype(int), 0, nx - 1)
+        j0 = np.clip(np.floor((y.min(1) - lo[1]) / pitch[1] - 0.5).astype(int), 0, ny - 1)
+        j1 = np.clip(np.ceil((y.max(1) - lo[1]) / pitch[1] - 0.5).astype(int), 0, ny - 1)
         wi, wj = i1 - i0 + 1, j1 - j0 + 1
         counts = wi * wj
         tid = np.repeat(np.arange(len(x)), counts)
         local = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
         ci = i0[tid] + local // wj[tid]
         cj = j0[tid] + local % wj[tid]
-        px = c[ci] + _RAY_SHIFT[0] * h
-        py = c[cj] + _RAY_SHIFT[1] * h
+        px = cx[ci] + _RAY_SHIFT[0] * pitch[0]
+        py = cy[cj] + _RAY_SHIFT[1] * pitch[1]
         xt, yt = x[tid], y[tid]
         # barycentric weights from edge functions (same sign as the triangle's area when inside)
         w0 = (xt[:, 1] - px) * (yt[:, 2] - py) - (xt[:, 2] - px) * (yt[:, 1] - py)
@@ -109,11 +128,10 @@ def voxelize_mesh(mesh: Mesh, extent: float, n: int, chunk: int = 2048) -> np.nd
         tid, ci, cj = tid[inside], ci[inside], cj[inside]
         zt = z[tid]
         zh = (w0[inside] * zt[:, 0] + w1[inside] * zt[:, 1] + w2[inside] * zt[:, 2]) / a[inside]
-        kk = np.searchsorted(c, zh)  # number of cell centres below the crossing
-        np.add.at(hits, (ci * n + cj, kk), 1)
-    # crossings above centre k = sum over bins m > k
-    above = np.cumsum(hits[:, ::-1], axis=1)[:, ::-1][:, 1:]  # (n*n, n)
-    return (above % 2 == 1).reshape(n, n, n)
+        out.append((ci * ny + cj, zh, np.sign(a[inside]).astype(np.int64)))
+    if not out:
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
+    return tuple(np.concatenate(parts) for parts in zip(*out, strict=True))
 
 
 # --- greedy box merge ------------------------------------------------------------------------
