@@ -10,6 +10,7 @@ from grammargrasp.errors import InputError
 from grammargrasp.io import load_mesh, read_binvox, read_target, write_binvox
 from grammargrasp.targets import PHYS_MASS, TargetConfig, generate_targets
 from grammargrasp.userparts import append_imported, import_mesh, write_imported
+from grammargrasp.voxels import Mesh, voxelize_mesh
 
 
 def test_binvox_round_trip(tmp_path, rng):
@@ -126,3 +127,55 @@ def test_imported_part_appends_to_a_dataset_and_reads_back(tmp_path):
     assert np.allclose(read_target(tmp_path / "one.h5", 0).physical, part.physical)
     with pytest.raises(InputError, match="--grid 16"):
         append_imported(ds, import_mesh(tmp_path / "part.stl", "cm", grid=32))
+
+
+def _concatenated(*meshes) -> trimesh.Trimesh:
+    """Closed meshes written into one mesh as they are, as an export of several bodies does."""
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return trimesh.Trimesh(np.concatenate([m.vertices for m in meshes]),
+                           np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=True)]), process=False)
+
+
+def _box(lo, hi) -> trimesh.Trimesh:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return trimesh.creation.box(hi - lo, trimesh.transformations.translation_matrix((lo + hi) / 2))
+
+
+def test_two_overlapping_bodies_in_one_closed_mesh_voxelize_to_their_union_and_weigh_its_volume(tmp_path, caplog):
+    # issue 11.7: a closed, self-intersecting mesh took the closed-solid path: ray parity called the overlap
+    # outside, and the volume counted it twice. Box faces fall on cells of the 16^3 grid and of the lattice.
+    a = _box((-3.0, -1.5, -1.5), (1.5, 1.5, 1.5))  # cm
+    b = _box((-1.5, -2.25, -0.75), (3.0, 2.25, 0.75))
+    _concatenated(a, b).export(tmp_path / "two.stl")
+    assert trimesh.load(tmp_path / "two.stl").is_watertight
+    part = import_mesh(tmp_path / "two.stl", "cm")
+    assert "two.stl is closed but intersects itself (winding number 2 where it overlaps itself): voxelized by " \
+           "generalized winding number" in caplog.text
+    union = 4.5 * 3 * 3 + 4.5 * 4.5 * 1.5 - 3 * 3 * 1.5  # cm^3
+    assert part.physical[PHYS_MASS] == pytest.approx(1240 * union * 1e-6, rel=1e-5)
+    assert np.allclose(part.shift, 0)  # the union's bounds are centred: the boxes' voxels are in the same grid
+    a_vox, b_vox = (voxelize_mesh(Mesh(box.vertices * 0.01, box.faces), 0.12, 16) for box in (a, b))
+    assert np.array_equal(part.voxels, a_vox | b_vox) and (a_vox & b_vox).any()
+
+
+def test_a_simple_closed_mesh_and_a_cavity_keep_the_exact_closed_path(tmp_path, caplog):
+    outer = _box((-3.0, -2.0, -1.0), (3.0, 2.0, 1.0))
+    hollow = _concatenated(outer, _box((-1.0, -1.0, -0.5), (1.0, 1.0, 0.5)))
+    hollow.faces[12:] = hollow.faces[12:, ::-1]  # the inner shell faces inward: a cavity, not an overlap
+    hollow.export(tmp_path / "hollow.stl")
+    part = import_mesh(tmp_path / "hollow.stl", "cm")
+    assert part.physical[PHYS_MASS] == pytest.approx(1240 * (48 - 4) * 1e-6, rel=1e-6)  # exact, not voxels
+    assert "winding" not in caplog.text
+
+
+def test_a_closed_mesh_mostly_inside_out_is_refused_as_ambiguous(tmp_path):
+    # a bow-tie prism: its outline crosses itself, so one lobe is a solid and the other the same inside out
+    outline = np.array([[0.0, 0.0], [3.0, 1.0], [3.0, 0.0], [0.0, 2.0]])
+    v = np.concatenate([np.c_[outline, np.zeros(4)], np.c_[outline, np.ones(4)]])
+    sides = [f for i in range(4) for f in ([i, (i + 1) % 4, 4 + (i + 1) % 4], [i, 4 + (i + 1) % 4, 4 + i])]
+    caps = [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7]]
+    bowtie = trimesh.Trimesh(v, sides + caps, process=False)
+    assert bowtie.is_watertight and bowtie.volume != 0
+    bowtie.export(tmp_path / "bowtie.stl")
+    with pytest.raises(InputError, match=r"bowtie.stl is closed but intersects itself .* inside out.*ambiguous"):
+        import_mesh(tmp_path / "bowtie.stl", "cm")

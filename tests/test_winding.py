@@ -1,12 +1,14 @@
-"""The inside test for open meshes (issue 11.7): winding numbers, the fast sum, the solid they enclose."""
+"""The inside test for open and self-intersecting meshes (issue 11.7): winding numbers, the fast sum, the
+self-intersection check of closed meshes, the solid they enclose."""
 
 import numpy as np
 import pytest
 import trimesh
 
 from grammargrasp.errors import InputError
+from grammargrasp.targets import CLASS_NAMES, TargetConfig, class_id, sample_part
 from grammargrasp.voxels import Mesh, mass_properties, voxelize_mesh
-from grammargrasp.winding import voxel_surface, winding_numbers, winding_solid
+from grammargrasp.winding import closed_winding_range, voxel_surface, winding_numbers, winding_solid
 
 
 def box_mesh(size) -> Mesh:
@@ -71,3 +73,40 @@ def test_a_sheet_and_an_open_shell_have_no_unambiguous_inside():
         winding_solid(hemisphere)
     with pytest.raises(InputError, match="ambiguous"):  # a shallow tray: a slab missing its top, or a tray?
         winding_solid(_open_box((0.05, 0.05, 0.015)))
+
+
+def _joined(*meshes: Mesh) -> Mesh:
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return Mesh(np.concatenate([m.vertices for m in meshes]),
+                np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=True)]))
+
+
+def _moved(mesh: Mesh, shift) -> Mesh:
+    return mesh.transformed(trimesh.transformations.translation_matrix(shift))
+
+
+def test_closed_winding_range_finds_overlaps_however_they_touch_and_leaves_simple_solids_and_cavities():
+    box = box_mesh((0.04, 0.03, 0.02))
+    inner = box_mesh((0.01, 0.01, 0.01))
+    cavity = Mesh(inner.vertices, inner.faces[:, ::-1])
+    assert closed_winding_range(box) == (0, 1)
+    assert closed_winding_range(_joined(box, cavity)) == (0, 1)
+    assert closed_winding_range(_joined(box, _moved(box, [0, 0, 0.02]))) == (0, 1)  # stacked, face to face
+    assert closed_winding_range(_joined(box, _moved(box, [0.01, 0, 0]))) == (0, 2)  # coplanar faces: no crossing
+    assert closed_winding_range(_joined(box, inner)) == (0, 2)  # nested, both outward
+    assert closed_winding_range(_joined(box, box)) == (0, 2)  # the same body twice
+    thin = box_mesh((0.01, 0.01, 0.0005))  # 0.5 mm deep into the box's top: thinner than a lattice cell
+    assert closed_winding_range(_joined(box, _moved(thin, [0, 0, 0.01]))) == (0, 2)
+    inside_out = Mesh(box.vertices, box.faces[:, ::-1])
+    assert closed_winding_range(_joined(_moved(box_mesh((0.08, 0.08, 0.08)), [0.05, 0, 0]), inside_out)) == (-1, 1)
+
+
+def test_every_featurenet_class_and_rotated_solids_are_simple_closed_solids_to_the_check():
+    config = TargetConfig(parts=24, samples=24)
+    rng = np.random.default_rng(11)
+    for name in CLASS_NAMES:  # CAD geometry: rays through edges and vertices of axis-aligned faces
+        assert closed_winding_range(sample_part(rng, class_id(name), config).mesh()) == (0, 1), name
+    for shape in (trimesh.creation.icosphere(3, radius=0.03), trimesh.creation.annulus(0.01, 0.03, 0.02),
+                  trimesh.creation.cylinder(0.02, 0.05, sections=64), trimesh.creation.box((0.05, 0.03, 0.01))):
+        shape.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+        assert closed_winding_range(Mesh(np.asarray(shape.vertices), np.asarray(shape.faces, np.int64))) == (0, 1)

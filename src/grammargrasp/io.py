@@ -14,6 +14,7 @@ import numpy as np
 from .errors import InputError
 from .output import write_bytes
 from .voxels import Mesh
+from .winding import WINDING_CELLS, closed_winding_range, winding_solid
 
 log = logging.getLogger(__name__)
 
@@ -100,10 +101,11 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
     """Read an STL/OBJ/PLY mesh, convert it to metres and make sure it is a closed solid.
 
     A mesh that is not watertight is repaired (merged vertices, filled holes, consistent normals)
-    when its holes are flat; otherwise (a scan with holes, a self-intersecting export) its solid is
-    what its generalized winding number encloses (:func:`.winding.winding_solid`), with a warning, and
-    only a mesh whose inside is ambiguous (a sheet, an open shell) is refused. ``units=None`` guesses,
-    with a warning.
+    when its holes are flat. Otherwise (a scan with holes, edges shared by three faces), and for a
+    closed mesh that intersects itself (two overlapping bodies in one file, a fold: found by
+    :func:`.winding.closed_winding_range`), its solid is what its generalized winding number encloses
+    (:func:`.winding.winding_solid`), with a warning, and only a mesh whose inside is ambiguous (a
+    sheet, an open shell, much of it inside out) is refused. ``units=None`` guesses, with a warning.
     """
     import trimesh
 
@@ -132,15 +134,23 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
     if not loaded.is_watertight:
         repaired = _fill_flat_holes(loaded, path)
         if repaired is None:
-            solid = _winding_solid(loaded, path)
+            solid = _winding_solid(loaded, path, f"is not a closed solid ({_open_edges(loaded)})")
             return Mesh(solid.vertices * UNITS[units], solid.faces)
         loaded = repaired
     if loaded.volume < 0:
         loaded.invert()
     if not loaded.volume > 0:
         raise InputError(f"{path} encloses no volume: export a solid part")
-    return Mesh(np.asarray(loaded.vertices, dtype=np.float64) * UNITS[units],
-                np.asarray(loaded.faces, dtype=np.int64))
+    closed = Mesh(np.asarray(loaded.vertices, dtype=np.float64), np.asarray(loaded.faces, dtype=np.int64))
+    low, high = closed_winding_range(closed)
+    if (low, high) != (0, 1):
+        where = []
+        if high > 1:
+            where.append(f"{high} where it overlaps itself")
+        if low < 0:
+            where.append(f"{low} where it is inside out")
+        closed = _winding_solid(loaded, path, f"is closed but intersects itself (winding number {', '.join(where)})")
+    return Mesh(closed.vertices * UNITS[units], closed.faces)
 
 
 def _fill_flat_holes(mesh, path: Path):
@@ -168,26 +178,29 @@ def _fill_flat_holes(mesh, path: Path):
     return repaired
 
 
-def _winding_solid(mesh, path: Path) -> Mesh:
-    """The solid a mesh with holes (or self-intersections) encloses by its winding number, in file units."""
-    import trimesh
+def _open_edges(mesh) -> str:
+    """What keeps a mesh from being closed: its count of boundary edges and of edges shared by 3+ faces."""
+    _, counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
+    flaws = [f"{n} {what}" for n, what in ((int((counts == 1).sum()), "boundary edges"),
+                                           (int((counts > 2).sum()), "edges shared by 3+ faces")) if n]
+    return ", ".join(flaws) or "not watertight"
 
-    from .winding import WINDING_CELLS, winding_solid
+
+def _winding_solid(mesh, path: Path, flaw: str) -> Mesh:
+    """The solid a mesh with holes or self-intersections encloses by its winding number, in file units;
+    ``flaw`` says what is wrong with it (after the path) in the warning, or in the error if it is refused."""
+    import trimesh
 
     fixed = mesh.copy()
     trimesh.repair.fix_winding(fixed)  # one orientation per connected piece, as the winding number needs
-    _, counts = np.unique(fixed.edges_sorted, axis=0, return_counts=True)
-    flaws = [f"{n} {what}" for n, what in ((int((counts == 1).sum()), "boundary edges"),
-                                           (int((counts > 2).sum()), "edges shared by 3+ faces")) if n]
-    what = ", ".join(flaws) or "not watertight"
     log.info("%s: winding numbers of %d triangles at up to %d points", path, len(fixed.faces), WINDING_CELLS**3)
     try:
         solid, median = winding_solid(Mesh(np.asarray(fixed.vertices, dtype=np.float64),
                                            np.asarray(fixed.faces, dtype=np.int64)))
     except InputError as exc:
-        raise InputError(f"{path} is not a closed solid ({what}), and {exc}") from None
-    log.warning("%s is not a closed solid (%s): voxelized by generalized winding number (%d cells along its "
-                "longest side, median winding number %.2f inside)", path, what, WINDING_CELLS, median)
+        raise InputError(f"{path} {flaw}, and {exc}") from None
+    log.warning("%s %s: voxelized by generalized winding number (%d cells along its longest side, median "
+                "winding number %.2f inside)", path, flaw, WINDING_CELLS, median)
     return solid
 
 

@@ -1,9 +1,11 @@
-"""The inside test for meshes that are not closed solids: the generalized winding number.
+"""The inside test for meshes that are not simple closed solids: the generalized winding number.
 
 A scanned part often has holes, and an export may leave edges shared by three faces; ray parity
-(:func:`.voxels.voxelize_mesh`) is then undefined. The winding number (the signed solid angle the
-surface subtends, over 4 pi) is 1 inside a closed mesh and degrades gracefully where it is open, so
-its > 1/2 region is the solid such a mesh means, when it means one. Pure functions, SI units.
+(:func:`.voxels.voxelize_mesh`) is then undefined. A closed mesh that intersects itself (two bodies
+concatenated into one file, a fold) has a parity that calls the overlap outside, and a divergence-
+theorem volume that counts it twice. The winding number (the signed solid angle the surface subtends,
+over 4 pi) is 1 inside a closed mesh, 2 where two closed parts overlap, and degrades gracefully where
+it is open, so its > 1/2 region is the solid such a mesh means, when it means one. Pure functions.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import InputError
-from .voxels import Mesh
+from .voxels import Mesh, z_crossings
 
 
 def winding_numbers(mesh: Mesh, points: np.ndarray, far: float = 3.0, cluster_size: int = 32,
@@ -83,6 +85,10 @@ WINDING_MEDIAN_MIN = 0.78
 tube, a shallow tray) whose inside is a guess, not a solid with holes. A cube minus one face gives 0.87, a
 5 x 4 x 3 box minus its top 0.82, a sphere minus a quarter of its height 0.86; a hemisphere shell 0.72,
 an open tube 0.72, a 5 x 5 x 2 tray 0.75."""
+WINDING_INVERTED_MAX = 0.1
+"""Most cells turned inside out (winding number below -1/2), as a share of the cells judged inside: a small
+fold of a scan is left outside, but a mesh that much of whose volume is inside out (a bow-tie prism, a body
+exported with its faces reversed beside a correct one) has no side that is clearly inside."""
 
 
 def winding_solid(mesh: Mesh, cells: int = WINDING_CELLS) -> tuple[Mesh, float]:
@@ -91,11 +97,11 @@ def winding_solid(mesh: Mesh, cells: int = WINDING_CELLS) -> tuple[Mesh, float]:
     The cells of a lattice (``cells`` along the longest side of the mesh's bounds) whose centre has a
     winding number above 1/2, returned as the closed mesh of their boundary, with the median winding
     number over those cells. A mesh whose faces all point inward counts as outward. Refused
-    (InputError) where the inside is ambiguous: no cell inside, or a median below
-    :data:`WINDING_MEDIAN_MIN`.
+    (InputError) where the inside is ambiguous: no cell inside, a median below
+    :data:`WINDING_MEDIAN_MIN`, or more than :data:`WINDING_INVERTED_MAX` as many cells inside out.
     """
     if not np.ptp(mesh.vertices, axis=0).max() > 0:
-        raise InputError("the open mesh encloses no volume: all its vertices coincide")
+        raise InputError("the mesh encloses no volume: all its vertices coincide")
     origin, pitch, shape = lattice(mesh.bounds, cells)
     idx = np.stack(np.meshgrid(*(np.arange(n) for n in shape), indexing="ij"), axis=-1).reshape(-1, 3)
     # centres nudged by an irrational fraction of a cell, so that none lies exactly on a face of CAD geometry
@@ -104,17 +110,57 @@ def winding_solid(mesh: Mesh, cells: int = WINDING_CELLS) -> tuple[Mesh, float]:
         w = -w
     inside = w > 0.5
     if not inside.any():
-        raise InputError("the open mesh encloses no volume (winding number below 1/2 everywhere): it is a "
+        raise InputError("the mesh encloses no volume (winding number below 1/2 everywhere): it is a "
                          "sheet or a shell, not a solid; close it in your CAD or scanning tool")
     median = float(np.median(w[inside]))
     if median < WINDING_MEDIAN_MIN:
-        raise InputError(f"the open mesh's inside is ambiguous (median winding number {median:.2f} inside, a "
+        raise InputError(f"the mesh's inside is ambiguous (median winding number {median:.2f} inside, a "
                          f"solid with holes has >= {WINDING_MEDIAN_MIN}): it looks like an open shell; close "
                          "its holes in your CAD or scanning tool")
+    inverted = int((w < -0.5).sum())
+    if inverted > WINDING_INVERTED_MAX * inside.sum():
+        raise InputError(f"the mesh's inside is ambiguous ({inverted} cells inside out, winding number below "
+                         f"-1/2, beside {int(inside.sum())} inside): fix the orientation of its faces in your "
+                         "CAD or scanning tool")
     return voxel_surface(inside.reshape(shape), origin, pitch), median
 
 
 _POINT_SHIFT = np.array([1.0e-7 * np.sqrt(2.0), 1.0e-7 * np.sqrt(3.0), 1.0e-7 * np.sqrt(5.0)])
+
+
+def closed_winding_range(mesh: Mesh, cells: int = 64) -> tuple[int, int]:
+    """Least and greatest winding number of a closed, outward mesh over the space around it.
+
+    0 and 1 for a simple solid; below 0 where the mesh is turned inside out, above 1 where it overlaps
+    itself. Exact along rays: the winding number just above a crossing is the count of faces entered
+    minus faces left below it, on rays along x, y and z through the columns of a lattice of ``cells``
+    along the longest side of the bounds, so an overlap counts however thin it is along a ray, and is
+    missed only where it slips between the rays of all three axes. A ray that meets an edge or a
+    vertex may count a crossing twice; it then ends with a count other than 0 and is skipped, and
+    stretches of zero length between crossings are not counted. Cost: that of three voxelizations.
+    """
+    low = high = 0
+    tri = mesh.vertices[mesh.faces]  # (F, 3, 3)
+    for axes in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # cyclic: a rotation, so faces keep their facing
+        t = tri[..., axes]
+        origin, pitch, shape = lattice(np.stack([t.min(axis=(0, 1)), t.max(axis=(0, 1))]), cells)
+        centres = tuple(origin[a] + (np.arange(shape[a]) + 0.5) * pitch[a] for a in range(2))
+        column, z, facing = z_crossings(t, origin[:2], pitch[:2], centres)
+        if not len(column):
+            continue
+        order = np.lexsort((z, column))
+        column, z, step = column[order], z[order], -facing[order]  # entering a face that faces down: +1
+        first = np.r_[0, np.flatnonzero(np.diff(column)) + 1]  # each ray's first crossing
+        per_ray = np.diff(np.r_[first, len(column)])
+        count = np.cumsum(step)
+        w = count - np.repeat(count[first] - step[first], per_ray)  # winding number above each crossing
+        bad = np.repeat(w[first + per_ray - 1] != 0, per_ray)  # a ray that does not end outside
+        stretch = np.zeros(len(column), bool)  # the open stretch above each crossing, below the next
+        stretch[:-1] = (column[1:] == column[:-1]) & (z[1:] - z[:-1] > 1e-9 * float(np.ptp(t[..., 2])))
+        counted = w[stretch & ~bad]
+        if len(counted):
+            low, high = min(low, int(counted.min())), max(high, int(counted.max()))
+    return low, high
 
 
 def lattice(bounds: np.ndarray, cells: int) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]]:

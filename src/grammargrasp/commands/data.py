@@ -46,9 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     m = dsub.add_parser(
         "import-mesh", help="turn your CAD part (STL/OBJ/PLY) into a target sample",
         description="Read a mesh, convert units, centre it in the target grid, voxelize it exactly and "
-        "compute its mass properties (a mesh with holes is filled where they are flat, else voxelized by its "
-        "generalized winding number, with a warning). Writes a one-sample dataset (--out), appends it to an existing "
-        "dataset (--append), and/or writes a binvox file (--binvox).")
+        "compute its mass properties (a mesh with holes is filled where they are flat; one with other holes, or a "
+        "closed mesh that intersects itself, is voxelized by its generalized winding number, with a warning). "
+        "Writes a one-sample dataset (--out), appends it to an existing dataset (--append), and/or writes a "
+        "binvox file (--binvox).")
     m.add_argument("mesh", type=Path, help="PART.stl / .obj / .ply")
     m.add_argument("--units", choices=tuple(UNITS), default=None,
                    help="units of the file (guessed from its size, with a warning, if omitted)")
