@@ -11,15 +11,13 @@ import torch.nn.functional as F
 
 from grammargrasp import metrics
 from grammargrasp.models import (
-    FingertipAE,
     FingertipAEConfig,
-    FusionAE,
     FusionAEConfig,
     Grammarizer,
     TargetAE,
     TargetAEConfig,
     ae3_loss,
-    init_parameters,
+    fresh_model,
     pose_loss,
     voxel_loss,
 )
@@ -30,12 +28,20 @@ TINY = dict(channels=(2, 4, 4), hidden=16)
 
 def _models(n: int = 8, seed: int = 0) -> Grammarizer:
     g = torch.Generator().manual_seed(seed)
-    ae1 = TargetAE(TargetAEConfig(grid_n=n, latent=6, vector_hidden=8, **TINY))
-    ae2 = FingertipAE(FingertipAEConfig(grid_n=n, latent=8, pose_latent=3, pose_hidden=8, **TINY))
-    ae3 = FusionAE(FusionAEConfig(target_latent=6, fingertip_latent=8, latent=5, hidden=(12,)))
-    for m in (ae1, ae2, ae3):
-        init_parameters(m, g)
-    return Grammarizer(ae1, ae2, ae3)
+    return Grammarizer(*(fresh_model(c, g) for c in (
+        TargetAEConfig(grid_n=n, latent=6, vector_hidden=8, **TINY),
+        FingertipAEConfig(grid_n=n, latent=8, pose_latent=3, pose_hidden=8, **TINY),
+        FusionAEConfig(target_latent=6, fingertip_latent=8, latent=5, hidden=(12,)))))
+
+
+def test_fresh_model_builds_the_configs_model_and_its_weights_depend_on_the_seed_only() -> None:
+    config = TargetAEConfig(grid_n=8, latent=6, vector_hidden=8, **TINY)
+    a, b, c = (fresh_model(config, torch.Generator().manual_seed(s)) for s in (3, 3, 4))
+    assert type(a) is TargetAE and a.config == config
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
+    assert any(not torch.equal(x, y) for x, y in zip(a.parameters(), c.parameters(), strict=True))
+    with pytest.raises(TypeError, match="no model is built from a dict"):
+        fresh_model({}, torch.Generator())
 
 
 def _inputs(b: int, n: int, seed: int = 0) -> tuple[torch.Tensor, ...]:

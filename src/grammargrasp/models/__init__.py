@@ -11,6 +11,7 @@ from .autoencoders import (
     TargetAE,
     TargetAEConfig,
 )
+from .build import MODEL_OF_CONFIG, fresh_model
 from .grammarizer import Decoded, Grammarizer
 from .head import GraspHead, GraspHeadConfig
 from .layers import init_parameters, quat_canonical, standardiser
@@ -20,6 +21,7 @@ __all__ = [
     "N_ENVIRONMENT",
     "N_PHYSICAL",
     "N_POSE",
+    "MODEL_OF_CONFIG",
     "Decoded",
     "FingertipAE",
     "FingertipAEConfig",
@@ -33,6 +35,7 @@ __all__ = [
     "ae1_loss",
     "ae2_loss",
     "ae3_loss",
+    "fresh_model",
     "init_parameters",
     "pose_loss",
     "quat_canonical",

@@ -30,11 +30,10 @@ import torch.nn.functional as F
 from .. import checkpoint as ckpt
 from ..errors import InputError
 from ..models import (
-    FusionAE,
     FusionAEConfig,
     Grammarizer,
-    GraspHead,
     GraspHeadConfig,
+    fresh_model,
     init_parameters,
     pose_loss,
     standardiser,
@@ -192,10 +191,8 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     pos_tr = tr[g.success[tr].bool()]
     arch = FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
                           latent=cfg.latent or 32, hidden=cfg.hidden)
-    ae3 = FusionAE(arch)
-    head = GraspHead(GraspHeadConfig(latent=arch.latent, hidden=cfg.head_hidden, bank=cfg.bank))
-    init_parameters(ae3, g_init)
-    init_parameters(head, g_init)
+    ae3 = fresh_model(arch, g_init)
+    head = fresh_model(GraspHeadConfig(latent=arch.latent, hidden=cfg.head_hidden, bank=cfg.bank), g_init)
     mean, std = standardiser(z_gt(pos_tr))
     ae3.set_normalisation(mean, std)
     pick = pos_tr[torch.randperm(len(pos_tr), generator=g_init)[: cfg.bank]]

@@ -13,17 +13,14 @@ from .. import checkpoint as ckpt
 from ..errors import InputError
 from ..metrics import evaluate_ae1, evaluate_ae2, evaluate_ae3
 from ..models import (
-    FingertipAE,
     FingertipAEConfig,
-    FusionAE,
     FusionAEConfig,
     Grammarizer,
-    TargetAE,
     TargetAEConfig,
     ae1_loss,
     ae2_loss,
     ae3_loss,
-    init_parameters,
+    fresh_model,
     standardiser,
 )
 from .config import AE1Config, AE2Config, AE3Config, TrainConfig, TrainResult
@@ -52,9 +49,8 @@ def _splits(groups: np.ndarray, cfg: TrainConfig, what: str) -> dict[str, torch.
 def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torch.Generator) -> Job:
     sp = _splits(data.part_index, cfg, "parts")
     tr, va = sp["train"], sp["val"]
-    arch = TargetAEConfig(grid_n=data.grid_n, latent=cfg.latent or 32, channels=cfg.channels, hidden=cfg.hidden)
-    model = TargetAE(arch)
-    init_parameters(model, g_init)
+    model = fresh_model(TargetAEConfig(grid_n=data.grid_n, latent=cfg.latent or 32, channels=cfg.channels,
+                                       hidden=cfg.hidden), g_init)
     mean, std = standardiser(torch.cat([data.physical[tr], data.environment[tr]], dim=1))
     model.set_normalisation(mean, std)
     model.to(dev)
@@ -73,10 +69,8 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
 def _ae2_job(cfg: AE2Config, data: FingertipArrays, dev: torch.device, g_init: torch.Generator) -> Job:
     sp = _splits(data.design_index, cfg, "designs")
     tr, va = sp["train"], sp["val"]
-    arch = FingertipAEConfig(grid_n=data.grid_n, latent=cfg.latent or 48, pose_latent=cfg.pose_latent,
-                             channels=cfg.channels, hidden=cfg.hidden)
-    model = FingertipAE(arch)
-    init_parameters(model, g_init)
+    model = fresh_model(FingertipAEConfig(grid_n=data.grid_n, latent=cfg.latent or 48, pose_latent=cfg.pose_latent,
+                                          channels=cfg.channels, hidden=cfg.hidden), g_init)
     mean, std = standardiser(data.pose[tr, :3])
     model.set_normalisation(mean, std)
     model.to(dev)
@@ -113,10 +107,8 @@ def _ae3_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: 
     z_t = _encode_all(lambda r: ae1.encode(*(a[r].to(dev) for a in (targets.voxels, targets.physical,
                                                                        targets.environment))), len(targets), dev)
     z_g = _encode_all(lambda r: ae2.encode(tips.voxels(r).to(dev), tips.pose[r].to(dev)), len(tips), dev)
-    arch = FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
-                          latent=cfg.latent or 32, hidden=cfg.hidden)
-    ae3 = FusionAE(arch)
-    init_parameters(ae3, g_init)
+    ae3 = fresh_model(FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
+                                     latent=cfg.latent or 32, hidden=cfg.hidden), g_init)
     m_t, s_t = standardiser(z_t[st["train"]].cpu())
     m_g, s_g = standardiser(z_g[sg["train"]].cpu())
     mean, std = torch.cat([m_t, m_g]), torch.cat([s_t, s_g])
