@@ -81,6 +81,16 @@ def _stadium(x0, x1, yc, r):
     return np.vstack([circle(x1, yc, r, -np.pi / 2, np.pi / 2), circle(x0, yc, r, np.pi / 2, 3 * np.pi / 2)])
 
 
+def _through_and_blind(through: str, blind: str, outline: Callable) -> tuple[FeatureClass, FeatureClass]:
+    """The two classes of one outline ``outline(Cx, Cy, R)`` centred on the top face: cut through the
+    stock, and cut down to a depth D (a hole and a blind hole, a hexagonal passage and pocket)."""
+    ranges = ("R [1, 4.5]", "Cx [R+0.5, 9.5-R]", "Cy [R+0.5, 9.5-R]")
+    return (FeatureClass(through, ("R", "Cx", "Cy"), _centre,
+                         lambda f, R, cx, cy: [Cut(f.through_z(outline(cx, cy, R)))], ranges),
+            FeatureClass(blind, ("R", "Cx", "Cy", "D"), lambda g: (*_centre(g), _u(g, 1, 9)),
+                         lambda f, R, cx, cy, D: [Cut(f.top(outline(cx, cy, R), D))], (*ranges, "D [1, 9]")))
+
+
 M = MARGIN
 T = REF_EDGE
 
@@ -91,14 +101,7 @@ _CLASSES = [
                               _u(g, 1, 9)))(_u(g, 1, 4.5)),
         lambda f, R, r, cx, cy, D: [Cut(f.top(circle(cx, cy, R), D), (f.through_z(circle(cx, cy, r)),))],
         ("R [1, 4.5]", "r [R/3, R-0.2]", "Cx [R+0.5, 9.5-R]", "Cy [R+0.5, 9.5-R]", "D [1, 9]")),
-    FeatureClass(
-        "through_hole", ("R", "Cx", "Cy"), _centre,
-        lambda f, R, cx, cy: [Cut(f.through_z(circle(cx, cy, R)))],
-        ("R [1, 4.5]", "Cx [R+0.5, 9.5-R]", "Cy [R+0.5, 9.5-R]")),
-    FeatureClass(
-        "blind_hole", ("R", "Cx", "Cy", "D"), lambda g: (*_centre(g), _u(g, 1, 9)),
-        lambda f, R, cx, cy, D: [Cut(f.top(circle(cx, cy, R), D))],
-        ("R [1, 4.5]", "Cx [R+0.5, 9.5-R]", "Cy [R+0.5, 9.5-R]", "D [1, 9]")),
+    *_through_and_blind("through_hole", "blind_hole", circle),
     FeatureClass(
         "triangular_passage", ("L", "X", "Y"),
         lambda g: (lambda L: (L, _u(g, .5, 9.5 - L), _u(g, .5, 9.5 - L)))(_u(g, 1, 9)),
@@ -197,14 +200,7 @@ _CLASSES = [
         lambda g: (lambda W: (W, _u(g, 1, 9 - 2 * W), _u(g, 1, 9)))(_u(g, 1, 4)),
         lambda f, W, L, D: [Cut(f.front(_stadium(T / 2 - L / 2, T / 2 + L / 2, T - W, W / 2), -M, D))],
         ("W [1, 4]", "L [1, 9-2W]", "D [1, 9]")),
-    FeatureClass(
-        "six_sides_passage", ("R", "Cx", "Cy"), _centre,
-        lambda f, R, cx, cy: [Cut(f.through_z(_hexagon(cx, cy, R)))],
-        ("R [1, 4.5]", "Cx [R+0.5, 9.5-R]", "Cy [R+0.5, 9.5-R]")),
-    FeatureClass(
-        "six_sides_pocket", ("R", "Cx", "Cy", "D"), lambda g: (*_centre(g), _u(g, 1, 9)),
-        lambda f, R, cx, cy, D: [Cut(f.top(_hexagon(cx, cy, R), D))],
-        ("R [1, 4.5]", "Cx [R+0.5, 9.5-R]", "Cy [R+0.5, 9.5-R]", "D [1, 9]")),
+    *_through_and_blind("six_sides_passage", "six_sides_pocket", _hexagon),
 ]
 
 FEATURE_CLASSES: dict[str, FeatureClass] = {c.name: c for c in _CLASSES}
