@@ -87,14 +87,21 @@ def _targets(args: argparse.Namespace) -> int:
                           supersample=args.supersample, classes=classes)
     t0 = time.perf_counter()
     out = generate_targets(args.out, config, args.seed, workers=args.workers, overwrite=args.overwrite)
-    dt = time.perf_counter() - t0
-    summary = {"out": str(out), "parts": parts, "samples": args.count, "grid": args.grid,
-               "seconds": round(dt, 2), "samples_per_s": round(args.count / dt, 1),
+    return report_written(out, time.perf_counter() - t0, f"{args.count} samples of {parts} parts at {args.grid}^3",
+                          (args.count, "samples"), args.json, parts=parts, samples=args.count, grid=args.grid)
+
+
+def report_written(out: Path, seconds: float, what: str, rate_of: tuple[int, str], json_path: Path | None,
+                   **figures) -> int:
+    """Print one line for a dataset just written (what, time, rate of ``rate_of`` = (count, unit), size) and
+    write the same as JSON to ``json_path``: out, ``figures``, seconds, UNIT_per_s, bytes. Exit code 0."""
+    count, unit = rate_of
+    summary = {"out": str(out), **figures, "seconds": round(seconds, 2), f"{unit}_per_s": round(count / seconds, 1),
                "bytes": out.stat().st_size}
-    print(f"wrote {out}: {args.count} samples of {parts} parts at {args.grid}^3 in {dt:.1f} s "
-          f"({summary['samples_per_s']} samples/s, {summary['bytes'] / 1e6:.1f} MB)")
-    if args.json is not None:
-        write_json(args.json, summary)
+    print(f"wrote {out}: {what} in {seconds:.1f} s ({summary[f'{unit}_per_s']} {unit}/s, "
+          f"{summary['bytes'] / 1e6:.1f} MB)")
+    if json_path is not None:
+        write_json(json_path, summary)
     return 0
 
 

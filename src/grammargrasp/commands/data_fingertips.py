@@ -10,8 +10,8 @@ from pathlib import Path
 from ..fingertips.data import FINGERTIP_GRIDS, FingertipDataConfig, generate_fingertips
 from ..fingertips.design import FINGERTIP_EXTENT
 from ..fingertips.families import FAMILY_NAMES
-from ..output import write_json
 from .argtypes import positive_int
+from .data import report_written
 
 
 def register_fingertips(data_subparsers: argparse._SubParsersAction) -> None:
@@ -48,12 +48,7 @@ def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     out = generate_fingertips(args.out, config, seed=args.seed, workers=args.workers,
                               overwrite=args.overwrite, chunk_size=args.chunk_size)
-    dt = time.perf_counter() - t0
-    summary = {"out": str(out), "designs": config.count, "samples": config.count * config.poses_per_design,
-               "grid": config.grid, "seconds": round(dt, 2), "designs_per_s": round(config.count / dt, 1),
-               "bytes": out.stat().st_size}
-    print(f"wrote {out}: {config.count} designs x {config.poses_per_design} poses at {config.grid}^3 in "
-          f"{dt:.1f} s ({summary['designs_per_s']} designs/s, {summary['bytes'] / 1e6:.1f} MB)")
-    if args.json is not None:
-        write_json(args.json, summary)
-    return 0
+    return report_written(out, time.perf_counter() - t0,
+                          f"{config.count} designs x {config.poses_per_design} poses at {config.grid}^3",
+                          (config.count, "designs"), args.json, designs=config.count,
+                          samples=config.count * config.poses_per_design, grid=config.grid)
