@@ -1,6 +1,7 @@
 """binvox files, user meshes with units, repair and refusal, appending to a dataset."""
 
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -179,3 +180,10 @@ def test_a_closed_mesh_mostly_inside_out_is_refused_as_ambiguous(tmp_path):
     bowtie.export(tmp_path / "bowtie.stl")
     with pytest.raises(InputError, match=r"bowtie.stl is closed but intersects itself .* inside out.*ambiguous"):
         import_mesh(tmp_path / "bowtie.stl", "cm")
+
+
+def test_the_readme_example_bracket_is_a_closed_part_that_fits_the_grid():
+    part = import_mesh(Path(__file__).parents[1] / "examples" / "bracket.stl", "mm")
+    np.testing.assert_allclose(part.size, [0.040, 0.030, 0.030], atol=1e-6)
+    volume = 40 * 30 * 5 + 40 * 5 * 25 - 2 * 5 * trimesh.creation.cylinder(3.0, 1.0, sections=32).volume  # mm^3
+    assert part.physical[PHYS_MASS] == pytest.approx(1240 * volume * 1e-9, rel=1e-5)
