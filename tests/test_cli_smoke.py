@@ -35,7 +35,7 @@ BAD_INPUT = {
                     "nosuch.h5 does not exist"),
     "show": (["show", "nosuch.h5", "--out", "s.png"], "nosuch.h5 does not exist"),
     "grasp": (["grasp", "--target", "box:0", "--pose", "0,0,0,0,1,0,0"], "box edges must be positive"),
-    "train": (["train", "ae1", "--data", "nosuch.h5", "--out", "r1"], "nosuch.h5: dataset not found"),
+    "train": (["train", "ae1", "--data", "nosuch.h5", "--out", "r1"], "dataset nosuch.h5 does not exist"),
     "evaluate": (["evaluate", "ae1", "--checkpoint", "nosuch", "--data", "nosuch.h5"], "sidecar not found"),
     "explore": (["explore", "--target", "nosuch.stl", "--units", "mm", "--space", "pose", "--out", "e"],
                 "nosuch.stl does not exist"),

@@ -155,3 +155,13 @@ def test_data_grasps_command(data, tmp_path):
     assert again.returncode == 2 and "--overwrite" in again.stderr
     bad = run_cli(*args[:-2], "--mix", "0.5,0.5", "--out", str(tmp_path / "h.h5"))
     assert bad.returncode == 2 and "three shares" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_missing_or_swapped_datasets_get_the_same_one_line_error_as_every_command(data, tmp_path):
+    cfg = GraspDataConfig(targets=str(data["targets"]), fingertips=str(tmp_path / "none.h5"), pairs=2, candidates=4)
+    with pytest.raises(InputError, match=r"dataset .*none.h5 does not exist: make it with `grammargrasp data "
+                                         r"fingertips`"):
+        generate_grasps(tmp_path / "g.h5", cfg, progress=False)
+    swapped = GraspDataConfig(targets=str(data["fingertips"]), fingertips=str(data["targets"]), pairs=2, candidates=4)
+    with pytest.raises(InputError, match="is not a grammargrasp targets dataset"):
+        generate_grasps(tmp_path / "g.h5", swapped, progress=False)

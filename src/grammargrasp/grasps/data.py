@@ -156,11 +156,10 @@ def generate_grasps(out: str | Path, config: GraspDataConfig, seed: int = 0, wor
                     backend: str = "process", chunk_size: int = 8, overwrite: bool = False,
                     progress: bool = True) -> Path:
     """Build the grasp dataset into ``out`` (see the module docstring); returns its path."""
-    from ..dataset import generate
+    from ..dataset import generate, open_dataset
 
-    for p in (config.targets, config.fingertips):
-        if not Path(p).is_file():
-            raise InputError(f"{p} does not exist: make it with `grammargrasp data targets|fingertips`")
+    for p, kind in ((config.targets, "targets"), (config.fingertips, "fingertips")):
+        open_dataset(p, kind).close()  # a one-line error now if it is missing or not of its kind
     split_pools(config)  # a clear error now, not in a worker, if a split is empty
     attrs = {"samplers": list(SAMPLERS), "failures": list(FAILURES), "splits": list(SPLIT_CODES)}
     return generate(Path(out), "grasps", config.to_json(), config.pairs, grasp_chunk, seed, chunk_size=chunk_size,

@@ -8,10 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 import torch
 
+from ..dataset import open_dataset
 from ..errors import InputError
 
 
@@ -64,21 +64,7 @@ class FingertipArrays:
 
 
 def _read_h5(path: str | Path, kind: str, fields: list[str]) -> tuple[int | None, dict[str, np.ndarray]]:
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: dataset not found")
-    try:
-        f = h5py.File(p, "r")
-    except OSError:
-        raise InputError(f"{p}: not a readable HDF5 file (truncated or still being written?)") from None
-    with f:
-        have = f.attrs.get("kind")
-        have = have.decode() if isinstance(have, bytes) else have
-        if have != kind:
-            raise InputError(f"{p}: a dataset of kind {have!r}, expected {kind!r}")
-        missing = [k for k in fields if k not in f]
-        if missing:
-            raise InputError(f"{p}: missing field(s) {', '.join(missing)} (see docs/formats.md)")
+    with open_dataset(path, kind, tuple(fields)) as f:  # exists, is ours, of this kind, version and fields
         arrays = {k: f[k][...] for k in fields}
         grid_n = int(f.attrs["grid_n"]) if "grid_n" in f.attrs else None
     return grid_n, arrays
