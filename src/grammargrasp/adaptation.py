@@ -183,7 +183,7 @@ def run_job(job: AdaptJob):
 
 
 def select_pairs(world: TaskWorld, config: AdaptExperiment, out: Path, training: dict | None,
-                 weights_id: str) -> list[ChangePair]:
+                 weights_id: str, progress: bool = False) -> list[ChangePair]:
     """The experiment's change pairs: read from OUT/pairs.json, or drawn from the split's pools and kept there.
     A folder that holds an experiment with other settings is refused, naming the settings that differ."""
     pairs_file = out / "pairs.json"
@@ -197,7 +197,7 @@ def select_pairs(world: TaskWorld, config: AdaptExperiment, out: Path, training:
     pool_t, pool_g = task_pools(world.targets_path, world.fingertips_path, training, config.split)
     rng = np.random.default_rng(np.random.SeedSequence(config.seed))
     pairs = [p for kind in config.kinds for p in feasible_pairs(world, kind, config.pairs_per_kind, rng, pool_t,
-                                                                 pool_g, config.presearch)]
+                                                                 pool_g, config.presearch, progress=progress)]
     write_json(pairs_file, {"settings": settings, "pools": {"targets": len(pool_t), "fingertips": len(pool_g)},
                             "pairs": [{"name": p.name, "kind": p.kind, "before": [p.before.target, p.before.fingertip],
                                        "after": [p.after.target, p.after.fingertip]} for p in pairs]},
@@ -225,7 +225,7 @@ def run_experiment(spec: WorldSpec, config: AdaptExperiment, out: Path, training
     out.mkdir(parents=True, exist_ok=True)
     spec.check_readable()
     with TaskWorld(spec.targets, spec.fingertips) as world:  # the pre-search needs the simulator only
-        pairs = select_pairs(world, config, out, training, weights_id)
+        pairs = select_pairs(world, config, out, training, weights_id, progress)
     records_file = out / "records.jsonl"
     done = {}
     if records_file.exists():

@@ -349,7 +349,8 @@ def matched_latent_std(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarr
 
 
 def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Generator, targets: np.ndarray,
-                   fingertips: np.ndarray, presearch: int = 24, max_tries: int | None = None) -> list[ChangePair]:
+                   fingertips: np.ndarray, presearch: int = 24, max_tries: int | None = None,
+                   progress: bool = False) -> list[ChangePair]:
     """``count`` change pairs of ``kind`` whose two tasks both have a grasp the pre-search found.
 
     ``targets`` and ``fingertips`` are the pools of sample and design indices to draw from (e.g. the
@@ -373,8 +374,12 @@ def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Gener
             feasible[task] = world.presearch(task, presearch, rng) > 0
         return feasible[task]
 
+    from tqdm import tqdm
+
+    bar = tqdm(total=count, desc=f"pre-search, {kind} pairs", unit="pair", disable=not progress)
     while len(pairs) < count and tries < max_tries:
         tries += 1
+        bar.set_postfix(tried=tries, refresh=False)
         if kind == "gripper":
             t = int(rng.choice(targets))
             g1, g2 = (int(v) for v in rng.choice(fingertips, 2, replace=False))
@@ -389,8 +394,10 @@ def feasible_pairs(world: TaskWorld, kind: str, count: int, rng: np.random.Gener
         if ok(a) and ok(b):
             pairs.append(ChangePair(f"{kind}{len(pairs)}:T{a.target}G{a.fingertip}-T{b.target}G{b.fingertip}",
                                     kind, a, b))
+            bar.update(1)
         else:
             rejected += 1
+    bar.close()
     log.info("%s pairs: %d feasible of %d tried (%d rejected by the pre-search)", kind, len(pairs), tries, rejected)
     if len(pairs) < count:
         raise InputError(f"only {len(pairs)} of {count} {kind}-change pairs with feasible grasps were found in "
