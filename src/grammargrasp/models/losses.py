@@ -33,15 +33,8 @@ def pose_loss(raw: torch.Tensor, pose_n: torch.Tensor) -> torch.Tensor:
     return ((r_err + q_err) / 7.0).mean()
 
 
-def ae1_loss(
-    model: TargetAE,
-    voxels: torch.Tensor,
-    physical: torch.Tensor,
-    environment: torch.Tensor,
-    *,
-    vector_weight: float = 1.0,
-    pos_weight: float = 1.0,
-) -> tuple[torch.Tensor, Parts]:
+def ae1_loss(model: TargetAE, voxels: torch.Tensor, physical: torch.Tensor, environment: torch.Tensor, *,
+             vector_weight: float = 1.0, pos_weight: float = 1.0) -> tuple[torch.Tensor, Parts]:
     """L = BCE(X, X^) + vector_weight * MSE(v, v^) on the standardised [physical, environment] vector."""
     voxels = voxels.to(torch.float32)  # (B, n, n, n), converted once for encoder and loss
     z = model.encode(voxels, physical, environment)  # (B, m_T)
@@ -51,14 +44,8 @@ def ae1_loss(
     return l_vox + vector_weight * l_vec, {"voxel": l_vox, "vector": l_vec}
 
 
-def ae2_loss(
-    model: FingertipAE,
-    voxels: torch.Tensor,
-    pose: torch.Tensor,
-    *,
-    pose_weight: float = 1.0,
-    pos_weight: float = 1.0,
-) -> tuple[torch.Tensor, Parts]:
+def ae2_loss(model: FingertipAE, voxels: torch.Tensor, pose: torch.Tensor, *, pose_weight: float = 1.0,
+             pos_weight: float = 1.0) -> tuple[torch.Tensor, Parts]:
     """Eq. (7): L = BCE(G, G^) + pose_weight * ||p - p^||^2 (standardised position, unit quaternion)."""
     voxels = voxels.to(torch.float32)  # (B, n, n, n)
     z = model.encode(voxels, pose)  # (B, m_G)
@@ -68,15 +55,8 @@ def ae2_loss(
     return l_vox + pose_weight * l_pose, {"voxel": l_vox, "pose": l_pose}
 
 
-def ae3_loss(
-    ae3: FusionAE,
-    ae2: FingertipAE,
-    z_gt: torch.Tensor,
-    pose: torch.Tensor,
-    *,
-    alpha: float = 1.0,
-    beta: float = 1.0,
-) -> tuple[torch.Tensor, Parts]:
+def ae3_loss(ae3: FusionAE, ae2: FingertipAE, z_gt: torch.Tensor, pose: torch.Tensor, *, alpha: float = 1.0,
+             beta: float = 1.0) -> tuple[torch.Tensor, Parts]:
     """Eq. (18): L_recon + alpha (L_G + L_T) + beta L_pose, latents compared standardised.
 
     ``z_gt`` (B, m_T + m_G) comes from the frozen AE1/AE2 encoders; L_pose decodes z^_G through the
