@@ -24,6 +24,7 @@ def test_help_explains_every_stage():
     assert proc.returncode == 0 and "--count" in proc.stdout and "resumable" in proc.stdout
 
 
+@pytest.mark.slow
 def test_data_targets_then_show(tmp_path):
     proc = run_cli("data", "targets", "--count", "48", "--seed", "3", "--out", "t.h5", "--json", "s.json",
                    cwd=tmp_path)
@@ -36,6 +37,7 @@ def test_data_targets_then_show(tmp_path):
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_bad_inputs_get_one_line_errors_and_leave_nothing_behind(tmp_path):
     assert_one_line_error(run_cli("data", "targets", "--count", "0", "--out", "a.h5", cwd=tmp_path), "count")
     assert_one_line_error(run_cli("data", "targets", "--count", "-5", "--out", "a.h5", cwd=tmp_path), "count")
@@ -77,6 +79,7 @@ def test_import_mesh_takes_a_density_or_a_mass_not_both(tmp_path):
     assert not (tmp_path / "d.h5").exists()
 
 
+@pytest.mark.slow
 def test_demo_runs_every_stage_with_the_shipped_weights(tmp_path):
     proc = run_cli("demo", "--out", "d", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr

@@ -55,6 +55,7 @@ def test_an_existing_output_is_kept_unless_overwrite(tmp_path):
     assert h5py.is_hdf5(out)
 
 
+@pytest.mark.slow
 def test_resume_after_a_kill_gives_the_same_file(tmp_path):
     args = ["data", "targets", "--count", "1400", "--parts", "720", "--workers", "1", "--seed", "9"]
     ref = tmp_path / "ref.h5"

@@ -64,6 +64,7 @@ def test_latent_decode_path_gives_unit_quaternions_and_matches_encoding(world):
     assert z_c.shape == (world.grammarizer.latent,) and len(z_t) + len(z_g) > len(z_c)
 
 
+@pytest.mark.slow
 def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     rng = np.random.default_rng(0)
     pairs = feasible_pairs(world, "target", 1, rng, np.arange(48), np.arange(8), presearch=16)
@@ -92,6 +93,7 @@ def test_no_feasible_pair_is_a_clear_error(world):
                        max_tries=2)
 
 
+@pytest.mark.slow
 def test_explore_command_finds_and_writes_the_best_grasp(files, tmp_path):
     import trimesh
     from conftest import run_cli
@@ -126,6 +128,7 @@ def _adapt_args(files, out, *extra):
             "--changes", "target", "--presearch", "12", "--no-episode-logs", "--out", str(out), *extra]
 
 
+@pytest.mark.slow
 def test_adapt_command_writes_records_summary_and_plots_resumes_and_reports(files, tmp_path):
     from conftest import run_cli
 
@@ -204,6 +207,7 @@ def reference(files, tmp_path_factory):
     return spec, config, kw, records, (out / "records.jsonl").read_bytes()
 
 
+@pytest.mark.slow
 def test_records_are_the_same_bytes_on_one_or_two_processes_and_after_a_kill(reference, tmp_path):
     from grammargrasp.adaptation import run_experiment
 
@@ -307,6 +311,7 @@ def test_latent_noise_is_matched_to_the_pose_agents_in_pose_space():
     assert max(pos, quat) == pytest.approx(1.0, rel=1e-3)  # the tighter of the two limits binds
 
 
+@pytest.mark.slow
 def test_adapt_killed_mid_run_resumes_to_the_same_records(files, reference, tmp_path):
     """kill -9 of `adapt --workers 2` mid-run, then the same command: the records of an uninterrupted
     serial run of the same experiment (the ``reference`` fixture, run through the library)."""
@@ -428,6 +433,7 @@ def test_evaluate_head_reports_both_aucs(files, tmp_path):
     assert bad.returncode == 2 and "--grasps" in bad.stderr
 
 
+@pytest.mark.slow
 def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_path):
     from conftest import run_cli
 
@@ -450,6 +456,7 @@ def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_
     assert bad.returncode == 2 and "unknown fingertip family spoon" in bad.stderr
 
 
+@pytest.mark.slow
 def test_adapt_report_merges_runs_of_other_agents_on_the_same_pairs(files, tmp_path):
     from conftest import run_cli
 

@@ -89,6 +89,7 @@ def test_propose_fills_every_pair_and_screens_with_the_collision_check():
         SamplerConfig(mix=(0.5, -0.1, 0.6))
 
 
+@pytest.mark.slow
 def test_grasp_dataset_keeps_the_split_replays_and_is_the_same_for_any_worker_count(data, tmp_path):
     from grammargrasp.fingertips import load_fingertip
     from grammargrasp.io import read_target
@@ -141,6 +142,7 @@ def test_pairs_the_hand_cannot_take_are_recorded_not_dropped(data, tmp_path):
     assert s["ungraspable_pairs"] == 3 and s["episodes"] == 0
 
 
+@pytest.mark.slow
 def test_data_grasps_command(data, tmp_path):
     from conftest import run_cli
 

@@ -9,6 +9,7 @@ from conftest import run_cli
 from grammargrasp.sim.checks import QUICK, ChecksConfig
 
 
+@pytest.mark.slow
 def test_bench_physics_quick_writes_the_documented_figures(tmp_path):
     proc = run_cli("bench", "physics", "--quick", "--out", "p.json", cwd=tmp_path, timeout=120)
     assert proc.returncode == 0, proc.stderr
@@ -58,6 +59,7 @@ def test_same_seed_gives_the_same_figures():
     assert first == figures(4)
 
 
+@pytest.mark.slow
 def test_bench_physics_ablations_quick_shows_what_each_setting_buys(tmp_path):
     proc = run_cli("bench", "physics", "--ablations", "--quick", "--out", "a.json", cwd=tmp_path, timeout=120)
     assert proc.returncode == 0, proc.stderr

@@ -248,6 +248,7 @@ def test_evaluate_on_other_grid_and_empty_split(trained: dict[str, Path], tmp_pa
         evaluate_checkpoint("ae1", no_test, side["training"]["data"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ae1", "ae2", "ae3"])
 def test_evaluate_cli_summary_json_and_plot(kind: str, trained: dict[str, Path], data: dict[str, Path],
                                             tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -17,21 +17,18 @@ import mujoco
 import numpy as np
 
 from ..output import write_json
-from ..sim import EpisodeConfig, GraspEvaluator, Scene, SimTarget, box_mesh, run_episode
+from ..sim import EpisodeConfig, GraspEvaluator, Scene, SimTarget, run_episode
 
 log = logging.getLogger(__name__)
 
 
 def bench_target(seed: int = 0) -> SimTarget:
-    """A FeatureNet part of 10-30 boxes at 32^3 (blind hole), or a block if targets is unavailable."""
-    try:
-        from .. import targets
+    """A FeatureNet part of 10-30 boxes at 32^3 (blind hole)."""
+    from .. import targets
 
-        spec = targets.sample_part(np.random.default_rng(seed), targets.class_id("blind_hole"),
-                                   targets.TargetConfig(parts=1, samples=1))
-        return SimTarget(spec.mesh(), friction=0.4, name=f"blind_hole edge {spec.edge:.3f} m")
-    except ImportError:
-        return SimTarget(box_mesh(0.05), name="block 50 mm")
+    spec = targets.sample_part(np.random.default_rng(seed), targets.class_id("blind_hole"),
+                               targets.TargetConfig(parts=1, samples=1))
+    return SimTarget(spec.mesh(), friction=0.4, name=f"blind_hole edge {spec.edge:.3f} m")
 
 
 def bench_poses(n: int, rng: np.random.Generator) -> np.ndarray:

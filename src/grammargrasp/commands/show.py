@@ -36,10 +36,8 @@ def _show(args: argparse.Namespace) -> int:
     if args.gallery == "targets":
         out = plots.gallery_figure(target_gallery(args.grid, args.seed), 0.12, args.out, voxels=not args.mesh)
     elif args.gallery == "fingertips":
-        try:
-            from ..fingertips import gallery_items
-        except ImportError:
-            raise InputError("the fingertip stage is not installed in this version") from None
+        from ..fingertips import gallery_items
+
         out = gallery_items(args.out, grid=args.grid, seed=args.seed, voxels=not args.mesh)
     else:
         if args.dataset is None:
