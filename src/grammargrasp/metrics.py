@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .feature_metrics import bbox_fill, feature_iou, nanmean
 from .models import FingertipAE, Grammarizer, TargetAE
 from .targets import N_PHYSICAL, PHYS_COM, PHYS_MASS
 
@@ -117,6 +118,27 @@ def _vector_keys(acc: _Acc, prefix: str, out: str = "") -> dict[str, float]:
     return d
 
 
+def _feature(acc: _Acc, prefix: str, prob: torch.Tensor, target: torch.Tensor, stock: torch.Tensor | None) -> None:
+    """The bounding-box-fill baseline's IoU and, given the stock, the feature IoU of model and baseline."""
+    part = target.bool().cpu()
+    box = torch.from_numpy(bbox_fill(part.numpy()))
+    acc.add(f"{prefix}bbox_iou", iou(box.float(), part))
+    if stock is not None:
+        acc.add(f"{prefix}feat_iou", feature_iou(prob.cpu() >= THRESHOLD, part, stock))
+        acc.add(f"{prefix}bbox_feat_iou", feature_iou(box, part, stock))
+
+
+def _feature_keys(acc: _Acc, prefix: str, out: str = "") -> dict[str, float]:
+    d = {f"{out}bbox_fill_iou": acc.mean(f"{prefix}bbox_iou")}
+    d[f"{out}iou_above_bbox_fill"] = acc.mean(f"{prefix}iou") - d[f"{out}bbox_fill_iou"]
+    if f"{prefix}feat_iou" in acc.values:
+        feat = np.concatenate(acc.values[f"{prefix}feat_iou"])
+        d[f"{out}feature_iou"] = nanmean([feat])
+        d[f"{out}bbox_fill_feature_iou"] = nanmean(acc.values[f"{prefix}bbox_feat_iou"])
+        d[f"{out}feature_samples"] = int(np.isfinite(feat).sum())
+    return d
+
+
 def _dev(model: torch.nn.Module, *xs: torch.Tensor) -> list[torch.Tensor]:
     d = next(model.buffers()).device
     return [x.to(d) for x in xs]
@@ -124,18 +146,20 @@ def _dev(model: torch.nn.Module, *xs: torch.Tensor) -> list[torch.Tensor]:
 
 @torch.no_grad()
 def evaluate_ae1(model: TargetAE, voxels: torch.Tensor, physical: torch.Tensor, environment: torch.Tensor,
-                 batch_size: int = 256) -> dict[str, float]:
-    """Reconstruction metrics of AE1 over (N, n, n, n) uint8 voxels and their vectors."""
+                 batch_size: int = 256, stock: torch.Tensor | None = None) -> dict[str, float]:
+    """Reconstruction metrics of AE1 over (N, n, n, n) uint8 voxels and their vectors, with the
+    bounding-box-fill baseline; given each sample's stock ((N, n, n, n) bool), the feature IoU too."""
     model.eval()
     acc = _Acc()
     for s in _batches(len(voxels), batch_size):
         v, p, e = _dev(model, voxels[s], physical[s], environment[s])
         prob, p_hat, e_hat = model.decode(model.encode(v, p, e))
         _voxels(acc, "", prob, v)
+        _feature(acc, "", prob, v, None if stock is None else stock[s])
         _vector(acc, "", p_hat, e_hat, p, e, model.vector_std)
     return {"accuracy": acc.share("voxel", "vector"), "voxel_accuracy": acc.share("voxel"),
-            "iou": acc.mean("iou"), "vector_accuracy": acc.share("vector"), **_vector_keys(acc, ""),
-            "n_samples": len(voxels), "tolerance_rel": TOLERANCE}
+            "iou": acc.mean("iou"), **_feature_keys(acc, ""), "vector_accuracy": acc.share("vector"),
+            **_vector_keys(acc, ""), "n_samples": len(voxels), "tolerance_rel": TOLERANCE}
 
 
 @torch.no_grad()
@@ -158,8 +182,9 @@ def evaluate_ae2(model: FingertipAE, voxels: torch.Tensor, pose: torch.Tensor,
 @torch.no_grad()
 def evaluate_ae3(gz: Grammarizer, target_voxels: torch.Tensor, physical: torch.Tensor,
                  environment: torch.Tensor, fingertip_voxels: torch.Tensor, pose: torch.Tensor,
-                 batch_size: int = 256) -> dict[str, float]:
-    """Latent accuracy of AE3 on z_GT and end-to-end metrics after z_C -> AE1/AE2 decoders."""
+                 batch_size: int = 256, stock: torch.Tensor | None = None) -> dict[str, float]:
+    """Latent accuracy of AE3 on z_GT and end-to-end metrics after z_C -> AE1/AE2 decoders; given each
+    pair's target stock ((N, n, n, n) bool), the end-to-end feature IoU too."""
     gz.eval()
     acc = _Acc()
     m_t = gz.ae3.config.target_latent
@@ -175,12 +200,14 @@ def evaluate_ae3(gz: Grammarizer, target_voxels: torch.Tensor, physical: torch.T
         t_prob, p_hat, e_hat = gz.ae1.decode(z_hat[:, :m_t])
         g_prob, q_hat = gz.ae2.decode(z_hat[:, m_t:])
         _voxels(acc, "t_", t_prob, tv)
+        _feature(acc, "t_", t_prob, tv, None if stock is None else stock[s])
         _voxels(acc, "g_", g_prob, gv)
         _vector(acc, "t_", p_hat, e_hat, p, e, gz.ae1.vector_std)
         _pose(acc, "", q_hat, q, gz.ae2.position_std)
     return {"latent_accuracy": acc.share("lat_t", "lat_g"), "latent_t_accuracy": acc.share("lat_t"),
             "latent_g_accuracy": acc.share("lat_g"), "latent_mse": acc.mean("lat_mse"),
             "target_voxel_accuracy": acc.share("t_voxel"), "target_iou": acc.mean("t_iou"),
+            **_feature_keys(acc, "t_", "target_"),
             "target_vector_accuracy": acc.share("t_vector"), **_vector_keys(acc, "t_", "target_"),
             "fingertip_voxel_accuracy": acc.share("g_voxel"), "fingertip_iou": acc.mean("g_iou"),
             "pose_accuracy": acc.share("pose"), "pose_error_mm": acc.mean("mm"),
@@ -229,6 +256,50 @@ def caption_iou(x: np.ndarray, prob: np.ndarray) -> str:
 
 # --- a checkpoint on a dataset split ---------------------------------------------------------------
 
+STOCK_EXACT = "exact (stored stock edge and augmentation)"
+STOCK_BBOX = "input's voxel bounding box (no stock stored)"
+
+
+def sample_stock(extras, rows: np.ndarray, voxels: torch.Tensor, n: int) -> tuple[torch.Tensor, str]:
+    """(R, n, n, n) bool stock of dataset rows ``rows`` (their ``voxels`` given) and where it came from:
+    exact where the dataset stores it, else the input's occupied bounding box."""
+    from .feature_metrics import stock_voxels
+
+    has = extras.has_stock[rows] if len(extras.has_stock) else np.zeros(len(rows), dtype=bool)
+    out = torch.from_numpy(bbox_fill(voxels.numpy()))
+    if has.any():
+        k = rows[has]
+        out[torch.from_numpy(np.flatnonzero(has))] = torch.from_numpy(stock_voxels(
+            extras.stock_edge[k], extras.rotation[k], extras.scale[k], extras.translation[k], n, extras.extent))
+    if has.all():
+        return out, STOCK_EXACT
+    if not has.any():
+        return out, STOCK_BBOX
+    return out, f"mixed: {int((~has).sum())} of {len(rows)} samples from the input's voxel bounding box"
+
+
+def _latents(encode, rows: np.ndarray, batch_size: int) -> torch.Tensor:
+    return torch.cat([encode(torch.from_numpy(rows[s])).cpu() for s in _batches(len(rows), batch_size)])
+
+
+def _probe(encode, labels: np.ndarray | None, train: np.ndarray, test: np.ndarray, seed: int,
+           batch_size: int, prefix: str = "") -> dict[str, float]:
+    """Linear probe of the class from latents: ``encode`` maps index rows to (B, m) latents; ``labels[i]`` is
+    the class of index row i. Rows labelled -1 (imported meshes) are left out; no probe without two
+    classes in the training rows."""
+    from .feature_metrics import linear_probe, probe_rows
+    from .features import CLASS_NAMES
+
+    if labels is None:
+        return {}
+    train, test = train[labels[train] >= 0], test[labels[test] >= 0]
+    train = probe_rows(train, seed)
+    if len(test) == 0 or len(np.unique(labels[train])) < 2:
+        return {}
+    r = linear_probe(_latents(encode, train, batch_size), labels[train], _latents(encode, test, batch_size),
+                     labels[test], len(CLASS_NAMES))
+    return {f"{prefix}{k}": v for k, v in r.items()}
+
 
 @torch.no_grad()
 def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fingertips: str | Path | None = None,
@@ -238,33 +309,42 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
     sidecar (same split seed and fractions), optionally with a PNG of inputs beside reconstructions."""
     from .checkpoint import load_component, read_sidecar
     from .errors import InputError
-    from .train.data import fixed_pairs, load_fingertips, load_targets, paired, split_by_group
+    from .train.data import fixed_pairs, load_fingertips, load_target_extras, load_targets, paired, split_by_group
 
     if split not in SPLITS:
         raise InputError(f"split must be {', '.join(SPLITS[:-1])} or {SPLITS[-1]}, got {split!r}")
     t = read_sidecar(checkpoint).get("training", {})
 
-    def rows(groups: np.ndarray, what: str) -> torch.Tensor:
-        if split == "all":
+    def rows(groups: np.ndarray, what: str, which: str = split) -> torch.Tensor:
+        if which == "all":
             r = np.arange(len(groups))
         else:
             r = split_by_group(groups, t.get("val_fraction", 0.1), t.get("test_fraction", 0.1),
-                               t.get("split_seed", 0), what)[split]
+                               t.get("split_seed", 0), what)[which]
         if len(r) == 0:
-            raise InputError(f"the {split} split of {what} is empty (test_fraction 0?); pass --split val")
+            raise InputError(f"the {which} split of {what} is empty (test_fraction 0?); pass --split val")
         return torch.from_numpy(r)
+
+    held_out = split in ("val", "test")  # the probe fits on train and scores a held-out split
 
     pics: list[tuple[str, np.ndarray, np.ndarray, str]] = []
 
     def spread(r: torch.Tensor) -> torch.Tensor:  # plot samples spread over the split, not neighbours
         return r[torch.from_numpy(np.unique(np.linspace(0, len(r) - 1, plot_samples).round().astype(np.int64)))]
 
+    notes: dict[str, str] = {}
     if kind in ("ae1", "ae3"):
         tg = load_targets(data)
+        extras = load_target_extras(data)
     if kind == "ae1":
         model, _ = load_component(checkpoint, kind, {"target": tg.grid_n})
         r = rows(tg.part_index, "parts")
-        out = evaluate_ae1(model, tg.voxels[r], tg.physical[r], tg.environment[r], batch_size)
+        stock, notes["feature_stock"] = sample_stock(extras, r.numpy(), tg.voxels[r], tg.grid_n)
+        out = evaluate_ae1(model, tg.voxels[r], tg.physical[r], tg.environment[r], batch_size, stock)
+        if held_out:
+            out |= _probe(lambda k: model.encode(tg.voxels[k], tg.physical[k], tg.environment[k]), extras.label,
+                          rows(tg.part_index, "parts", "train").numpy(), r.numpy(), t.get("split_seed", 0),
+                          batch_size)
         if plot:
             k = spread(r)
             prob, phys, _ = model.decode(model.encode(tg.voxels[k], tg.physical[k], tg.environment[k]))
@@ -291,7 +371,16 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
         ft = load_fingertips(fingertips)
         model, _ = load_component(checkpoint, kind, {"target": tg.grid_n, "fingertip": ft.grid_n})
         pairs = fixed_pairs(rows(tg.part_index, "parts"), rows(ft.design_index, "designs"), t.get("seed", 0))
-        out = evaluate_ae3(model, *paired(tg, ft, pairs), batch_size=batch_size)
+        tr = pairs[:, 0].numpy()
+        stock, notes["feature_stock"] = sample_stock(extras, tr, tg.voxels[pairs[:, 0]], tg.grid_n)
+        out = evaluate_ae3(model, *paired(tg, ft, pairs), batch_size=batch_size, stock=stock)
+        if held_out:
+            train_pairs = fixed_pairs(rows(tg.part_index, "parts", "train"), rows(ft.design_index, "designs", "train"),
+                                      t.get("seed", 0))
+            both = torch.cat([train_pairs, pairs])  # probe rows index this table of pairs
+            labels = None if extras.label is None else extras.label[both[:, 0].numpy()]
+            out |= _probe(lambda k: model.encode(*paired(tg, ft, both[k])), labels, np.arange(len(train_pairs)),
+                          len(train_pairs) + np.arange(len(pairs)), t.get("split_seed", 0), batch_size, "z_c_")
         if plot:
             tv, p, e, gv, q = paired(tg, ft, spread(pairs))
             dec = model.decode(model.encode(tv, p, e, gv, q))
@@ -305,4 +394,4 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
         raise InputError(f"unknown model {kind!r}; expected ae1, ae2 or ae3")
     if plot:
         plot_reconstructions(pics, plot, f"{kind} on the {split} split: input | reconstruction")
-    return {**out, "split": split}
+    return {**out, **notes, "split": split}

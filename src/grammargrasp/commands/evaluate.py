@@ -62,9 +62,13 @@ def run(args: argparse.Namespace) -> int:
     n = m.get("n_samples", m.get("n_pairs"))
     print(f"{args.model} on the {args.split} split ({n} {'pairs' if args.model == 'ae3' else 'samples'}):")
     for k, v in m.items():
-        if k not in ("split", "n_samples", "n_pairs", "tolerance_rel"):
-            print(f"  {k:<28} {v:.4g}")
+        if k not in ("split", "n_samples", "n_pairs", "tolerance_rel", "feature_stock"):
+            print(f"  {k:<28} {v:.4g}" if isinstance(v, float) else f"  {k:<28} {v}")
     print(f"  (continuous elements counted correct within {100 * m['tolerance_rel']:.0f} %)")
+    if "feature_stock" in m:
+        print(f"  (feature IoU: removed material inside the stock; stock: {m['feature_stock']})")
+    if args.split not in ("val", "test"):
+        print("  (no linear probe: it fits on the train split and scores --split val or test)")
     if args.plot:
         print(f"picture: {args.plot}")
     if args.json:

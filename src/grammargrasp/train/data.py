@@ -110,6 +110,55 @@ def load_targets(path: str | Path) -> TargetArrays:
                         a["samples/part_index"].astype(np.int64))
 
 
+@dataclass(frozen=True)
+class TargetExtras:
+    """What the feature metrics need beyond AE1's inputs; a field is None where the dataset lacks it."""
+
+    label: np.ndarray | None
+    """(S,) int64 feature class of each sample (-1: an imported mesh)."""
+    stock_edge: np.ndarray | None
+    """(S,) float64 stock cube edge of each sample's part, m (NaN: no stock, an imported mesh)."""
+    rotation: np.ndarray | None
+    """(S, 4) float64 the sample's rotation (w, x, y, z)."""
+    scale: np.ndarray | None
+    """(S,) float64 the sample's uniform scale."""
+    translation: np.ndarray | None
+    """(S, 3) float64 the sample's shift, m."""
+    extent: float
+    """Side of the target grid, m."""
+
+    @property
+    def has_stock(self) -> np.ndarray:
+        """(S,) bool: samples whose exact stock is known."""
+        if self.stock_edge is None or self.rotation is None or self.scale is None or self.translation is None:
+            return np.zeros(0 if self.label is None else len(self.label), dtype=bool)
+        return np.isfinite(self.stock_edge)
+
+
+def load_target_extras(path: str | Path) -> TargetExtras:
+    """Labels, each sample's stock (edge and augmentation) and the grid extent of a target dataset; any
+    field the file lacks is None (the feature metrics then fall back, and say so)."""
+    p = Path(path)
+    with h5py.File(p, "r") as f:
+        def get(key: str) -> np.ndarray | None:
+            return f[key][...] if key in f else None
+
+        part = get("samples/part_index")
+        edges = get("parts/stock_edge")
+        label = get("samples/label")
+        s = len(part) if part is not None else 0
+        extras = TargetExtras(
+            label=None if label is None else label.astype(np.int64),
+            stock_edge=None if edges is None or part is None else edges.astype(np.float64)[part],
+            rotation=get("samples/rotation"), scale=get("samples/scale"), translation=get("samples/translation"),
+            extent=float(f.attrs.get("extent", 0.12)))
+    for name in ("label", "stock_edge", "rotation", "scale", "translation"):
+        a = getattr(extras, name)
+        if a is not None and len(a) != s:
+            raise InputError(f"{p}: {name} has {len(a)} rows, the dataset {s} samples")
+    return extras
+
+
 def load_fingertips(path: str | Path) -> FingertipArrays:
     """Read a fingertip dataset into memory, checking the fields AE2 needs."""
     grid_n, a = _read_h5(path, "fingertips", ["designs/voxels", "samples/design_index", "samples/pose"])
