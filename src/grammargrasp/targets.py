@@ -9,6 +9,7 @@ grid, voxelized exactly from the same CSG description as its mesh, with the phys
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,7 +18,7 @@ from .environment import ENVIRONMENT_NAMES
 from .errors import InputError
 from .features import CLASS_NAMES, FEATURE_CLASSES, MAX_PARAMS, REF_EDGE, build_part
 from .output import config_json
-from .rotations import quat_to_matrix, random_quaternion
+from .rotations import canonical, quat_to_matrix, random_quaternion
 from .voxels import SUPPORTED_GRIDS, Mesh, cell_centres, mass_properties, supersample_points
 
 PHYSICAL_NAMES = ["mass_kg", "com_x_m", "com_y_m", "com_z_m", "I1_kgm2", "I2_kgm2", "I3_kgm2", "mu"]
@@ -28,6 +29,43 @@ PHYS_COM = slice(1, 4)  # centre of mass (x, y, z) in the target frame, m
 PHYS_MOMENTS = slice(4, 7)  # principal moments I1 <= I2 <= I3, kg m^2
 PHYS_MU = 7  # friction coefficient
 PLA_DENSITY = 1240.0  # kg/m^3 (DESIGN.md)
+
+
+def _cube_rotations() -> np.ndarray:
+    """(24, 4) unit quaternions (w >= 0) of the proper rotations that map an axis-aligned cube onto itself."""
+    quats = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            m[range(3), perm] = signs
+            if np.linalg.det(m) > 0:
+                quats.append(matrix_to_quat(m))
+    return np.array(quats)
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """A proper rotation matrix (3, 3) -> its unit quaternion (w, x, y, z), canonical (w >= 0)."""
+    tr = np.trace(m)
+    k = int(np.argmax([tr, m[0, 0], m[1, 1], m[2, 2]]))  # divide by the largest component (Shepperd)
+    if k == 0:
+        w = np.sqrt(1.0 + tr) / 2
+        q = [w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w)]
+    elif k == 1:
+        x = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) / 2
+        q = [(m[2, 1] - m[1, 2]) / (4 * x), x, (m[0, 1] + m[1, 0]) / (4 * x), (m[0, 2] + m[2, 0]) / (4 * x)]
+    elif k == 2:
+        y = np.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2]) / 2
+        q = [(m[0, 2] - m[2, 0]) / (4 * y), (m[0, 1] + m[1, 0]) / (4 * y), y, (m[1, 2] + m[2, 1]) / (4 * y)]
+    else:
+        z = np.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2]) / 2
+        q = [(m[1, 0] - m[0, 1]) / (4 * z), (m[0, 2] + m[2, 0]) / (4 * z), (m[1, 2] + m[2, 1]) / (4 * z), z]
+    q = np.asarray(q)
+    return canonical(q / np.linalg.norm(q))
+
+
+ROTATIONS = ("uniform", "cube")
+"""Augmentation rotation modes of :class:`TargetConfig`."""
+CUBE_ROTATIONS = _cube_rotations()
 
 
 @dataclass(frozen=True)
@@ -59,6 +97,10 @@ class TargetConfig:
     """Environment: temperature, degC."""
     irradiance_range: tuple[float, float] = (0.0, 1000.0)
     """Environment: solar irradiance, W/m^2."""
+    rotation: str = "uniform"
+    """Augmentation rotation: "uniform" (any rotation, the shipped weights' data) or "cube" (one of the 24
+    rotations that map the stock cube onto itself: the stock stays axis-aligned, so every stock edge below
+    the grid extent fits, e.g. FeatureNet's 100 mm parts with ``edge_range=(0.1, 0.1)``)."""
     supersample: int = 0
     """Sub-samples per axis for an occupancy fraction per cell (0: none)."""
     classes: tuple[str, ...] = tuple(CLASS_NAMES)
@@ -82,6 +124,7 @@ class TargetConfig:
         need(self.density > 0, f"density must be positive, got {self.density}")
         need(0 < self.scale_range[0] <= self.scale_range[1], f"bad scale_range {self.scale_range}")
         need(self.supersample >= 0, f"supersample must be >= 0, got {self.supersample}")
+        need(self.rotation in ROTATIONS, f"rotation must be one of {', '.join(ROTATIONS)}, got {self.rotation!r}")
         unknown = [c for c in self.classes if c not in FEATURE_CLASSES]
         need(not unknown, f"unknown feature class {', '.join(unknown)}: known are {', '.join(CLASS_NAMES)}")
         need(len(self.classes) > 0, "classes must not be empty")
@@ -171,7 +214,7 @@ def sample_augmentation(rng: np.random.Generator, vertices: np.ndarray, edge: fl
     """Draw rotation, scale and shift; redraw any draw that would leave the grid."""
     half = config.extent / 2
     for _ in range(max_tries):
-        q = random_quaternion(rng)
+        q = random_quaternion(rng) if config.rotation == "uniform" else CUBE_ROTATIONS[rng.integers(24)]
         s = float(rng.uniform(*config.scale_range))
         t = rng.uniform(-config.max_shift, config.max_shift, size=3)
         if edge * s > config.edge_range[1]:
