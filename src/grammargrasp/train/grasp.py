@@ -41,7 +41,8 @@ from ..models import (
 )
 from ..targets import PHYS_COM
 from .config import AE3Config
-from .data import FingertipArrays, TargetArrays
+from .data import FingertipArrays, TargetArrays, split_by_group
+from .jobs import target_range
 from .loop import Job
 
 log = logging.getLogger(__name__)
@@ -173,6 +174,11 @@ def frozen_encodings(ae1, ae2, g: GraspArrays, targets: TargetArrays, tips: Fing
     return z_gt
 
 
+def _target_train_rows(targets: TargetArrays, cfg: AE3Config) -> torch.Tensor:
+    rows = split_by_group(targets.part_index, cfg.val_fraction, cfg.test_fraction, cfg.split_seed, "parts")
+    return torch.from_numpy(rows["train"])
+
+
 def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: torch.device,
               g_init: torch.Generator) -> Job:
     """The grasp-aware AE3 job for :func:`..train.loop.fit` (module docstring)."""
@@ -241,6 +247,7 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     info = {"normalisation": {"z_mean": mean.tolist(), "z_std": std.tolist()},
             "ae1_sha256": side1["weights_sha256"], "ae2_sha256": side2["weights_sha256"],
             "grasp_aware": True, "grasps": str(Path(cfg.grasps).name), **pose_info,
+            "training_range": target_range(targets, _target_train_rows(targets, cfg), side1),
             "split_sizes": {f"candidates_{s}": int(len(g.rows(s))) for s in SPLITS}
             | {"positives_train": int(len(pos_tr))}}
     return Job("ae3", model, trainable, lambda gen, _: tr[torch.randperm(len(tr), generator=gen)], loss, va, info,

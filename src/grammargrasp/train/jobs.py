@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,6 +27,7 @@ from ..models import (
     init_parameters,
     standardiser,
 )
+from ..training_range import dataset_generator, sample_sizes, training_range
 from .config import AE1Config, AE2Config, AE3Config, TrainConfig, TrainResult
 from .data import FingertipArrays, TargetArrays, fixed_pairs, load_fingertips, load_targets, paired, split_by_group
 from .loop import Job, fit, seeds, setup
@@ -49,6 +51,16 @@ def _splits(groups: np.ndarray, cfg: TrainConfig, what: str) -> dict[str, torch.
     return {k: torch.from_numpy(v) for k, v in s.items()}
 
 
+def target_range(data: TargetArrays, train_rows: torch.Tensor, ae1_side: dict | None = None) -> dict:
+    """The sidecar's ``training_range``: AE1's own where its sidecar has one (what the target latent saw),
+    else measured on ``train_rows`` of the target data."""
+    if ae1_side and ae1_side.get("training_range"):
+        return ae1_side["training_range"]
+    rows = train_rows.numpy()
+    return training_range(data.physical[rows].numpy(), sample_sizes(data.path)[rows], dataset_generator(data.path),
+                          Path(data.path).name)
+
+
 def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torch.Generator) -> Job:
     sp = _splits(data.part_index, cfg, "parts")
     tr, va = sp["train"], sp["val"]
@@ -66,7 +78,8 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
 
     return Job("ae1", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
                 {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist()},
-                 "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()}},
+                 "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()},
+                 "training_range": target_range(data, tr)},
                 lambda m: evaluate_ae1(m, data.voxels[va], data.physical[va], data.environment[va]))
 
 
@@ -139,6 +152,7 @@ def _ae3_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: 
     return Job("ae3", model, ae3, draw, loss, val_pairs,
                 {"normalisation": {"z_mean": mean.tolist(), "z_std": std.tolist()},
                  "ae1_sha256": side1["weights_sha256"], "ae2_sha256": side2["weights_sha256"],
+                 "training_range": target_range(targets, st["train"], side1),
                  "split_sizes": {f"targets_{k}": len(v) for k, v in st.items()}
                  | {f"fingertips_{k}": len(v) for k, v in sg.items()}},
                 lambda m: evaluate_ae3(m, *paired(targets, tips, val_pairs)))
