@@ -14,7 +14,7 @@ PAPER_PARTS, PAPER_SAMPLES = 24_000, 140_000
 
 def register(sub: argparse._SubParsersAction) -> None:
     from ..io import UNITS
-    from ..targets import PLA_DENSITY
+    from ..targets import PLA_DENSITY, ROTATIONS
     from ..voxels import SUPPORTED_GRIDS
 
     p = sub.add_parser("data", help="make the target and fingertip datasets, import your own part",
@@ -35,6 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--extent", type=float, default=0.12, help="grid side in metres (default 0.12)")
     t.add_argument("--supersample", type=int, default=0, help="also store the occupied fraction per cell, "
                    "from S^3 sub-samples (default 0: off)")
+    t.add_argument("--edge-range", default=None, metavar="MIN,MAX",
+                   help="stock edge range in metres (default 0.04,0.075: what the hand can open around)")
+    t.add_argument("--scale-range", default=None, metavar="MIN,MAX", help="augmentation scale (default 0.85,1.15)")
+    t.add_argument("--rotation", choices=ROTATIONS, default="uniform",
+                   help="augmentation rotation: uniform (default) or cube (the stock stays axis-aligned, so every "
+                   "edge below the grid extent fits, e.g. --edge-range 0.1,0.1 for FeatureNet's 100 mm parts)")
     t.add_argument("--classes", default=None, help="comma-separated feature classes (default: all 24)")
     t.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     t.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
@@ -73,6 +79,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     register_grasps(dsub)
 
 
+def _pair(text: str, flag: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"{flag} takes MIN,MAX (two numbers), got {text!r}") from None
+    return lo, hi
+
+
 def _targets(args: argparse.Namespace) -> int:
     import time
 
@@ -82,8 +96,10 @@ def _targets(args: argparse.Namespace) -> int:
         raise InputError(f"--count must be positive, got {args.count}")
     parts = args.parts if args.parts is not None else max(1, round(args.count * PAPER_PARTS / PAPER_SAMPLES))
     classes = tuple(c.strip() for c in args.classes.split(",")) if args.classes else tuple(CLASS_NAMES)
+    ranges = {k: _pair(getattr(args, k), "--" + k.replace("_", "-")) for k in ("edge_range", "scale_range")
+              if getattr(args, k) is not None}
     config = TargetConfig(parts=parts, samples=args.count, grid=args.grid, extent=args.extent,
-                          supersample=args.supersample, classes=classes)
+                          supersample=args.supersample, classes=classes, rotation=args.rotation, **ranges)
     t0 = time.perf_counter()
     out = generate_targets(args.out, config, args.seed, workers=args.workers, overwrite=args.overwrite)
     dt = time.perf_counter() - t0
@@ -100,11 +116,13 @@ def _targets(args: argparse.Namespace) -> int:
 def _import_mesh(args: argparse.Namespace) -> int:
     from ..io import write_binvox
     from ..targets import PHYS_COM, PHYS_MASS, PHYS_MOMENTS
+    from ..training_range import shipped_sidecar, warn_outside
     from ..userparts import append_imported, import_mesh, write_imported
 
     if args.out is None and args.append is None and args.binvox is None:
         raise InputError("say where the sample goes: --out NEW.h5, --append DATASET.h5 and/or --binvox F.binvox")
     part = import_mesh(args.mesh, args.units, args.grid, args.extent, args.density, args.friction, mass=args.mass)
+    warn_outside(part.physical, shipped_sidecar(), "the shipped weights", float(part.size.max()))
     size = " x ".join(f"{s * 1000:.1f}" for s in part.size)
     mass, com, moments = part.physical[PHYS_MASS], part.physical[PHYS_COM], part.physical[PHYS_MOMENTS]
     print(f"{args.mesh}: {size} mm, mass {mass * 1000:.1f} g ({part.density:.0f} kg/m^3), {int(part.voxels.sum())} of "

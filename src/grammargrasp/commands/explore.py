@@ -51,16 +51,18 @@ def explore_command(args: argparse.Namespace) -> dict:
     from ..experiments import explore_part
     from ..fingertips import resolve_fingertip
     from ..runfolder import check_same_settings
+    from ..training_range import target_size, warn_outside
     from ..userparts import resolve_target
 
     if args.budget <= 0:
         raise InputError(f"--budget must be positive, got {args.budget}")
-    grammarizer = None
+    grammarizer, side = None, None
     grid = 16
     if args.space == "latent":
-        grammarizer, _ = weights.load(args.weights)
+        grammarizer, side = weights.load(args.weights)
         grid = grammarizer.ae1.config.grid_n
     sample = resolve_target(args.target, args.units, grid)
+    warn_outside(sample.physical, side, f"the weights {args.weights or 'grasp-aware'}", target_size(sample))
     tip = resolve_fingertip(args.fingertip)
     env = Environment.parse(args.environment) if args.environment else None
     log = args.out / "episodes.jsonl"

@@ -27,9 +27,11 @@ def grasp(target: str, fingertip: str, pose: str, environment: str | None = None
     """Run one grasp from CLI-style arguments; returns the outcome dict (plus the inputs)."""
     from ..fingertips import resolve_fingertip
     from ..sim import Scene, SimTarget, run_episode
+    from ..training_range import shipped_sidecar, target_size, warn_outside
     from ..userparts import resolve_target
 
     sample = resolve_target(target, units)
+    warn_outside(sample.physical, shipped_sidecar(), "the shipped weights", target_size(sample))
     tgt = SimTarget.from_sample(sample, name=sample.source)
     env = Environment.parse(environment) if environment is not None else Environment.from_vector(sample.environment)
     p = parse_pose(pose)
