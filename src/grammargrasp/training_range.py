@@ -76,7 +76,9 @@ def outside(physical: np.ndarray, rng: dict, size: float | None = None) -> list[
 
 
 def _fmt(x: float) -> str:
-    return f"{x:.3g}" if x == 0 or abs(x) >= 1e-2 else f"{x:.2e}"
+    if x == 0 or 1e-2 <= abs(x) < 1e3:
+        return f"{x:.3g}"
+    return f"{x:.0f}" if 1e3 <= abs(x) < 1e6 else f"{x:.2e}"
 
 
 def warn_outside(physical: np.ndarray, sidecar: dict | None, weights: str = "the weights",
