@@ -62,7 +62,9 @@ def explore_command(args: argparse.Namespace) -> dict:
         grammarizer, side = weights.load(args.weights)
         grid = grammarizer.ae1.config.grid_n
     sample = resolve_target(args.target, args.units, grid)
-    warn_outside(sample.physical, side, f"the weights {args.weights or 'grasp-aware'}", target_size(sample))
+    named = args.weights is None or args.weights in weights.NAMED
+    warn_outside(sample.physical, side, f"the {args.weights or 'grasp-aware'} weights" if named
+                 else f"the weights {args.weights}", target_size(sample))
     tip = resolve_fingertip(args.fingertip)
     env = Environment.parse(args.environment) if args.environment else None
     log = args.out / "episodes.jsonl"
