@@ -138,6 +138,14 @@ def test_evaluate_ae1_ae2_from_an_ae3_checkpoint(kind: str, runs: dict, tmp_path
         assert "feature_iou" in proc.stdout and "bbox_fill_iou" in proc.stdout and "probe_class_accuracy" in proc.stdout
 
 
+def test_evaluate_ae1_takes_a_shipped_name(runs: dict) -> None:
+    from grammargrasp.weights import SHIPPED
+
+    by_name = evaluate_checkpoint("ae1", "grasp-aware", runs["targets"], split="test")
+    assert by_name == evaluate_checkpoint("ae1", SHIPPED, runs["targets"], split="test")
+    assert by_name["n_samples"] > 0 and np.isfinite(by_name["feature_iou"])
+
+
 def test_training_range_is_stored_and_measured_on_the_train_split(runs: dict) -> None:
     tg = load_targets(runs["targets"])
     ex = load_target_extras(runs["targets"])

@@ -310,9 +310,12 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
     from .checkpoint import load_component, read_sidecar
     from .errors import InputError
     from .train.data import fixed_pairs, load_fingertips, load_target_extras, load_targets, paired, split_by_group
+    from .weights import NAMED, resolve
 
     if split not in SPLITS:
         raise InputError(f"split must be {', '.join(SPLITS[:-1])} or {SPLITS[-1]}, got {split!r}")
+    if str(checkpoint) in NAMED:  # a shipped name: the AE3 checkpoint holds AE1 and AE2 too
+        checkpoint = resolve(str(checkpoint))
     t = read_sidecar(checkpoint).get("training", {})
 
     def rows(groups: np.ndarray, what: str, which: str = split) -> torch.Tensor:

@@ -18,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("model", choices=(*KINDS, "head"),
                    help="ae1|ae2|ae3: reconstruction (ae1 and ae2 also from an AE3 checkpoint, which holds "
                    "them); head: the grasp head's AUC beside a same-size raw-pose classifier (needs --grasps)")
-    p.add_argument("--checkpoint", required=True, help="weights file (MODEL.safetensors) or run folder")
+    p.add_argument("--checkpoint", required=True,
+                   help="weights file (MODEL.safetensors), run folder, or a shipped name (grasp-aware, random-pairing)")
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2)")
     p.add_argument("--fingertips", help="fingertip dataset (ae3, head)")
     p.add_argument("--grasps", help="grasp dataset (head)")
