@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"  (continuous elements counted correct within {100 * m['tolerance_rel']:.0f} %)")
     if "feature_stock" in m:
         print(f"  (feature IoU: removed material inside the stock; stock: {m['feature_stock']})")
-    if args.split not in ("val", "test"):
+    if args.model != "ae2" and args.split not in ("val", "test"):
         print("  (no linear probe: it fits on the train split and scores --split val or test)")
     if args.plot:
         print(f"picture: {args.plot}")
