@@ -48,7 +48,7 @@ def explore_command(args: argparse.Namespace) -> dict:
     from .. import weights
     from ..environment import Environment
     from ..errors import InputError
-    from ..experiments import explore_part
+    from ..experiments import check_graspable, explore_part
     from ..fingertips import resolve_fingertip
     from ..runfolder import check_same_settings
     from ..training_range import target_size, warn_outside
@@ -62,6 +62,7 @@ def explore_command(args: argparse.Namespace) -> dict:
         grammarizer, side = weights.load(args.weights)
         grid = grammarizer.ae1.config.grid_n
     sample = resolve_target(args.target, args.units, grid)
+    check_graspable(sample)  # a refused part gets its one-line error, not a range warning before it
     named = args.weights is None or args.weights in weights.NAMED
     warn_outside(sample.physical, side, f"the {args.weights or 'grasp-aware'} weights" if named
                  else f"the weights {args.weights}", target_size(sample))
