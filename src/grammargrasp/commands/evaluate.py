@@ -18,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("model", choices=(*KINDS, "head"),
                    help="ae1|ae2|ae3: reconstruction (ae1 and ae2 also from an AE3 checkpoint, which holds "
                    "them); head: the grasp head's AUC beside a same-size raw-pose classifier (needs --grasps)")
-    p.add_argument("--checkpoint", required=True, help="weights file (MODEL.safetensors) or run folder")
+    p.add_argument("--checkpoint", required=True,
+                   help="weights file (MODEL.safetensors), run folder, or a shipped name (grasp-aware, random-pairing)")
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2)")
     p.add_argument("--fingertips", help="fingertip dataset (ae3, head)")
     p.add_argument("--grasps", help="grasp dataset (head)")
@@ -62,9 +63,13 @@ def run(args: argparse.Namespace) -> int:
     n = m.get("n_samples", m.get("n_pairs"))
     print(f"{args.model} on the {args.split} split ({n} {'pairs' if args.model == 'ae3' else 'samples'}):")
     for k, v in m.items():
-        if k not in ("split", "n_samples", "n_pairs", "tolerance_rel"):
-            print(f"  {k:<28} {v:.4g}")
+        if k not in ("split", "n_samples", "n_pairs", "tolerance_rel", "feature_stock"):
+            print(f"  {k:<28} {v:.4g}" if isinstance(v, float) else f"  {k:<28} {v}")
     print(f"  (continuous elements counted correct within {100 * m['tolerance_rel']:.0f} %)")
+    if "feature_stock" in m:
+        print(f"  (feature IoU: removed material inside the stock; stock: {m['feature_stock']})")
+    if args.model != "ae2" and args.split not in ("val", "test"):
+        print("  (no linear probe: it fits on the train split and scores --split val or test)")
     if args.plot:
         print(f"picture: {args.plot}")
     if args.json:
