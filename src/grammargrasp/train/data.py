@@ -125,7 +125,7 @@ def load_target_extras(path: str | Path) -> TargetExtras:
     """Labels, each sample's stock (edge and augmentation) and the grid extent of a target dataset; any
     field the file lacks is None (the feature metrics then fall back, and say so)."""
     p = Path(path)
-    with h5py.File(p, "r") as f:
+    with open_dataset(p, "targets") as f:
         def get(key: str) -> np.ndarray | None:
             return f[key][...] if key in f else None
 
