@@ -350,6 +350,52 @@ def test_grasp_aware_weights_carry_the_head_and_its_bank(files):
     assert ae1.config.latent == g.ae1.config.latent
 
 
+def test_transfer_keeps_the_learned_grasp_after_a_gripper_change_and_re_encodes_after_a_target_change(world):
+    """latent-transfer at a gripper change: the new space decodes, at the mean it returns (zero), to the
+    grasp phase 1 learned (the anchor's own decoding error aside); at a target change it is the latent
+    agent's space of the new pair with the policy carried as it is."""
+    a, b = Task(0, 0), Task(0, 1)
+    space_a = world.latent_space(a)
+    mean = np.random.default_rng(3).normal(0, 0.3, space_a.dim)
+    learned = space_a.to_poses(mean[None]).poses[0]
+    space_b, mean_b = world.transferred_latent_space(a, b, space_a, mean)
+    np.testing.assert_array_equal(mean_b, np.zeros(space_b.dim))
+    at_b = space_b.to_poses(mean_b[None]).poses[0]
+    anchored_a = space_a.to_poses(np.zeros((1, space_a.dim))).poses[0]  # how close the anchoring gets
+    tol = 3 * np.abs(anchored_a[:3] - world.latent_start(a)[:3]).max() + 2e-3
+    np.testing.assert_allclose(at_b[:3], learned[:3], atol=tol)
+    assert abs(np.dot(at_b[3:], learned[3:])) > 0.98  # the same orientation
+    assert space_b.screens(0) and not space_b.screens(1)  # the first batch after the change is screened
+    c = Task(1, 0)
+    space_c, mean_c = world.transferred_latent_space(a, c, space_a, mean)
+    assert space_c is world.latent_space(c)
+    np.testing.assert_array_equal(mean_c, mean)
+
+
+def test_an_agent_with_space_after_recenters_its_policy_at_the_change(files):
+    from grammargrasp.explore import ChangePair, run_adaptation
+
+    g, _ = ckpt.load_grammarizer(files["weights"])
+    with TaskWorld(files["targets"], files["fingertips"], g) as w:
+        pair = ChangePair("t", "target", Task(0, 0), Task(1, 0))
+        agent = make_agents(w, ("latent-transfer",))[0]
+        seen = {}
+
+        def spy(before, after, space, mean):
+            seen["mean"] = mean
+            out = w.transferred_latent_space(before, after, space, mean)
+            seen["space"] = out[0]
+            return out
+
+        from dataclasses import replace
+
+        cfg = AdaptConfig(phase1_budget=10, phase2_budget=10, stop=StopConfig(window=5, threshold=0.8))
+        rec = run_adaptation(pair, 0, replace(agent, space_after=spy), w.objective, 0, cfg)
+        assert rec.phase2.episodes_run > 0 and seen["mean"].shape == (seen["space"].dim,)
+        again = run_adaptation(pair, 0, agent, w.objective, 0, cfg)
+        assert again.to_dict() == rec.to_dict()  # the same run without the spy: deterministic
+
+
 def test_learnt_start_is_the_best_scored_free_candidate_of_proposals_and_bank(world):
     from grammargrasp.experiments import encode_task, start_proposals
     from grammargrasp.explore import finalize_poses

@@ -171,6 +171,26 @@ class TaskWorld:
                                                           *self.encode(task)[1:], screen)
         return self._spaces[(task, screen)]
 
+    def transferred_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
+                                 screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
+        """Phase 2's latent space for agent ``latent-transfer``: (space, the policy mean to move to).
+
+        When the part stays (a gripper change), the grasp the policy learned on it (its mean, decoded)
+        is kept: the new pair is encoded with that pose, the space anchored on it, and the policy mean
+        goes to the anchor (zero); the spread carries over. When the part changes, a grasp learned on
+        the old part says little about the new one, so the new pair is re-encoded on its own learnt
+        start with the policy carried over, as the ``latent`` agent does. The rule was chosen on the
+        validation split (docs/grasp-aware.md, third version): keeping the grasp helped after gripper
+        changes and hurt after target changes.
+        """
+        if after.target != before.target:
+            return self.latent_space(after, screen), np.asarray(mean, dtype=np.float64)
+        learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0]
+        s = self.target(after.target)
+        z_c, z_t, z_g = encode_task(self.grammarizer, s, self.fingertip(after.fingertip), s.environment, learned)
+        new = latent_space(self.grammarizer, z_c, z_t, z_g, learned, screen=screen)
+        return new, np.zeros(new.dim)
+
     def learned_start_pose_space(self, task: Task) -> ReanchoredPoseSpace:
         """The pose agent re-anchored on the learnt start (``pose-learned-start``): the latent agent's start
         with the pose agent's search."""
@@ -402,6 +422,7 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent": lambda world: world.latent_space,
     "latent-screened": lambda world: lambda task: world.latent_space(task, screen="every"),
     "latent-no-screen": lambda world: lambda task: world.latent_space(task, screen="none"),
+    "latent-transfer": lambda world: world.latent_space,
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -412,6 +433,9 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
   grasp-aware weights from the learnt start, the first batch of each phase head-screened;
 - ``latent-screened``: the same with every batch head-screened;
 - ``latent-no-screen``: the same without the screen (the head used for the start only);
+- ``latent-transfer``: ``latent``, except that after a gripper change its space is anchored on the
+  grasp it learned on the (unchanged) part rather than on the new pair's learnt start
+  (:meth:`TaskWorld.transferred_latent_space`);
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
@@ -423,6 +447,11 @@ Every agent gets the same budget, window, success rule, simulator and initial sp
 """
 DEFAULT_AGENTS = ("latent", "pose", "pose-reanchored", "pose-learned-start")
 
+TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
+    "latent-transfer": lambda world: world.transferred_latent_space,
+}
+"""Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
+
 
 def make_agents(world: TaskWorld, names: tuple[str, ...] | list[str] = DEFAULT_AGENTS,
                 explorer: str = "power") -> list[Agent]:
@@ -430,7 +459,8 @@ def make_agents(world: TaskWorld, names: tuple[str, ...] | list[str] = DEFAULT_A
     unknown = [n for n in names if n not in AGENTS]
     if unknown or not names:
         raise InputError(f"unknown agent(s) {', '.join(unknown) or '(none given)'}: choose from {', '.join(AGENTS)}")
-    return [Agent(n, AGENTS[n](world), explorer) for n in names]
+    return [Agent(n, AGENTS[n](world), explorer, space_after=TRANSFERS[n](world) if n in TRANSFERS else None)
+            for n in names]
 
 
 # --- one part, one fingertip: what `grammargrasp explore` runs -----------------------------------

@@ -5,10 +5,11 @@ For each change pair (task A -> task B), each agent and each seed:
 1. phase 1: a fresh explorer learns task A until eq. (28) holds (success rate over the last M
    episodes >= R_success) or its budget cap is spent;
 2. the task changes: the explorer forgets its reward memory (:meth:`Explorer.on_change`) but keeps
-   its policy (mean and spread; ``AdaptConfig.reset_spread`` re-opens the spread instead). The latent
-   agent's space is rebuilt for task B by its ``space_for`` -- z_C re-encoded from the new pair, the
-   perturbation policy carried over (:meth:`LatentSpace.reanchored`); the pose agent keeps its pose
-   policy in the same pose space;
+   its policy (mean and spread; ``AdaptConfig.reset_spread`` re-opens the spread instead). The agent's
+   space is rebuilt for task B by its ``space_for`` (the latent agents: z_C re-encoded from the new
+   pair, the perturbation policy carried over; the pose agent keeps its pose policy in the same pose
+   space), or, for an agent with ``space_after``, from what phase 1 learned: the space is re-anchored
+   on the learned grasp moved to task B and the policy mean moves to the new anchor;
 3. phase 2: episodes are counted from the change until eq. (28) holds again (a fresh window) or the
    cap is spent.
 
@@ -75,6 +76,10 @@ class Agent:
     """Registry name in EXPLORERS."""
     explorer_config: PoWERConfig | CMAESConfig | None = None
     """Explorer settings; None = the registry's defaults."""
+    space_after: Callable[[Hashable, Hashable, SearchSpace, np.ndarray], tuple[SearchSpace, np.ndarray]] | None = None
+    """At the change, (task A, task B, phase 1's space, the policy mean) -> (phase 2's space, the mean the
+    policy moves to): a space re-anchored on what phase 1 learned. None = ``space_for(task B)``, the
+    policy carried over as it is."""
 
 
 @dataclass(frozen=True)
@@ -201,7 +206,11 @@ def run_adaptation(pair: ChangePair, pair_index: int, agent: Agent, objective_fo
     explorer.on_change()
     if config.reset_spread:
         explorer.reset_spread()
-    space2 = agent.space_for(pair.after)
+    if agent.space_after is None:
+        space2 = agent.space_for(pair.after)
+    else:
+        space2, mean2 = agent.space_after(pair.before, pair.after, space1, explorer.mean)
+        explorer.recenter(mean2)
     if space2.dim != space1.dim:
         raise InputError(f"agent {agent.name}: the space changed size at the change ({space1.dim} -> {space2.dim})")
     r2 = run(objective_for(pair.after), space2, explorer, config.phase2_budget, s2, logs[1], **kw)

@@ -119,6 +119,10 @@ class Explorer(Protocol):
         """Put the spread back to its initial value, keeping the mean (re-opens exploration)."""
         ...
 
+    def recenter(self, mean: np.ndarray) -> None:
+        """Move the policy mean to ``mean``, keeping the spread (a space re-anchored on what was learned)."""
+        ...
+
     def state_dict(self) -> dict[str, Any]:
         """The whole state as JSON-ready data (no pickles); :meth:`load_state_dict` restores it exactly."""
         ...

@@ -124,6 +124,13 @@ class CMAES:
         """Restart at the current mean with the initial spread of the first start."""
         self._start(self.mean, self._s_initial)
 
+    def recenter(self, mean: np.ndarray) -> None:
+        """Restart at ``mean`` with the current per-coordinate spread."""
+        m = np.asarray(mean, dtype=np.float64).reshape(-1)
+        if m.shape != self.x0.shape:
+            raise InputError(f"recenter: mean has {m.size} components, the policy {self.x0.size}")
+        self._start(m, self.std)
+
     def state_dict(self) -> dict[str, Any]:
         return {"name": self.name, "config": asdict(self.config), "x0": as_float_list(self.x0),
                 "s0": as_float_list(self.s0), "s_initial": as_float_list(self._s_initial), "history": self.history}

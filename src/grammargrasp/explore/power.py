@@ -158,6 +158,13 @@ class PoWER:
         """Re-open exploration: the spread goes back to its initial value."""
         self._std = self._std0.copy()
 
+    def recenter(self, mean: np.ndarray) -> None:
+        """The policy mean becomes ``mean``; spread and memory stay."""
+        m = np.asarray(mean, dtype=np.float64).reshape(-1)
+        if m.shape != self._mean.shape:
+            raise InputError(f"recenter: mean has {m.size} components, the policy {self._mean.size}")
+        self._mean = m.copy()
+
     def state_dict(self) -> dict[str, Any]:
         return {"name": self.name, "config": asdict(self.config), "mean": as_float_list(self._mean),
                 "std": as_float_list(self._std), "std0": as_float_list(self._std0),
