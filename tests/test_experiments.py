@@ -156,7 +156,8 @@ def test_adapt_command_refuses_bad_arguments_in_one_line(files, tmp_path):
     from conftest import run_cli
 
     cases = [(["--workers", "0"], "--workers"), (["--address", "auto"], "--address"),
-             (["--agents", "latent,bogus"], "bogus"), (["--threshold", "1.5"], "--threshold")]
+             (["--agents", "latent,bogus"], "bogus"), (["--threshold", "1.5"], "--threshold"),
+             (["--baselines", "pose,bogus"], "bogus")]
     for extra, needle in cases:
         proc = run_cli(*_adapt_args(files, tmp_path / "bad", *extra))
         assert proc.returncode == 2 and needle in proc.stderr, (extra, proc.stderr)
@@ -166,6 +167,21 @@ def test_adapt_command_refuses_bad_arguments_in_one_line(files, tmp_path):
     (tmp_path / "file").write_text("x")
     blocked = run_cli(*_adapt_args(files, tmp_path / "file" / "sub"))
     assert blocked.returncode == 2 and "is a file" in blocked.stderr
+
+
+def test_adapt_report_compares_against_the_baselines_asked_for(tmp_path):
+    """--baselines sets which agents the others are measured against (committed records, no simulation)."""
+    from pathlib import Path
+
+    from conftest import run_cli
+
+    records = Path(__file__).resolve().parents[1] / "docs" / "data" / "adapt-grasp-aware-v2" / "records.jsonl"
+    proc = run_cli("adapt", "--report", str(records), "--baselines", "latent-no-screen,latent", "--out",
+                   str(tmp_path / "r"))
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert set(s["improvement"]) == {"latent_vs_latent-no-screen", "pose-learned-start_vs_latent-no-screen",
+                                     "pose-learned-start_vs_latent"}
 
 
 def test_task_pools_hold_out_the_parts_and_designs_the_weights_never_saw(files):

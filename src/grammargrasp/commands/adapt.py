@@ -51,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="Ray cluster to join, e.g. auto (with --backend ray)")
     p.add_argument("--no-episode-logs", action="store_true",
                    help="do not keep each run's per-episode JSONL under OUT/episodes")
+    p.add_argument("--baselines", default=None, metavar="AGENTS",
+                   help="agents the others are compared against in the report, in order (default "
+                   "pose,pose-reanchored,pose-learned-start,latent-no-screen)")
     p.add_argument("--report", type=Path, nargs="+", default=None, metavar="RECORDS",
                    help="rebuild the tables and plots from records.jsonl file(s) into --out, without simulating; "
                    "several files (runs of other agents on the same pairs and settings) are merged")
@@ -60,13 +63,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def write_report(records: list, out: Path, window: int, threshold: float, settings: dict | None = None,
-                 json_path: Path | None = None) -> dict:
-    """summary.json, km.png, curves.png and adapt.md in ``out`` from records; returns the summary and table."""
+                 json_path: Path | None = None, baselines: tuple[str, ...] | None = None) -> dict:
+    """summary.json, km.png, curves.png and adapt.md in ``out`` from records; returns the summary and table.
+    ``baselines``: the agents the others are compared against (None: ``survival.BASELINES``)."""
     from ..explore import plot_curves, plot_km, summarize
+    from ..explore.survival import BASELINES
     from ..output import strict_json, write_text
     from ..report import adaptation_table
 
-    summary = summarize(records)
+    summary = summarize(records, baselines=BASELINES if baselines is None else baselines)
     if settings is not None:
         summary["config"] = settings
     text = strict_json(summary)
@@ -130,7 +135,7 @@ def report_command(args: argparse.Namespace) -> dict:
     window = (settings or {}).get("window", args.window)
     threshold = (settings or {}).get("threshold", args.threshold)
     args.out.mkdir(parents=True, exist_ok=True)
-    return write_report(records, args.out, window, threshold, settings, args.json)
+    return write_report(records, args.out, window, threshold, settings, args.json, _baselines(args))
 
 
 def adapt_command(args: argparse.Namespace) -> dict:
@@ -139,6 +144,7 @@ def adapt_command(args: argparse.Namespace) -> dict:
     from .outputs import check_output
 
     check_output(args.out / "records.jsonl", "out")  # --out is a folder here
+    _baselines(args)  # a bad name fails here, before any run
     if args.report is not None:
         return report_command(args)
     if args.targets is None or args.fingertips is None:
@@ -150,7 +156,22 @@ def adapt_command(args: argparse.Namespace) -> dict:
     r = run_adapt(args.targets, args.fingertips, args.out, config, args.weights,
                   backend=args.backend or ("process" if args.workers > 1 else "serial"), workers=args.workers,
                   address=args.address, episode_logs=not args.no_episode_logs)
-    return write_report(r.records, args.out, args.window, args.threshold, r.settings, args.json)
+    return write_report(r.records, args.out, args.window, args.threshold, r.settings, args.json, _baselines(args))
+
+
+def _baselines(args: argparse.Namespace) -> tuple[str, ...] | None:
+    """--baselines as names of AGENTS, or None for the default; a clear error for an unknown name."""
+    from ..errors import InputError
+    from ..experiments import AGENTS
+
+    if getattr(args, "baselines", None) is None:
+        return None
+    names = _names(args.baselines)
+    unknown = [n for n in names if n not in AGENTS]
+    if unknown or not names:
+        raise InputError(f"--baselines: unknown agent(s) {', '.join(unknown) or '(none given)'}: choose from "
+                         f"{', '.join(AGENTS)}")
+    return names
 
 
 def _names(text: str) -> tuple[str, ...]:
