@@ -52,3 +52,24 @@ def test_the_second_grasp_aware_tables_come_from_the_committed_records():
                                           "pose-reanchored"]
     table = adaptation_table(summarize(records))
     assert table in (ROOT / "docs" / "grasp-aware.md").read_text()
+
+
+def test_the_third_grasp_aware_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, third version (latent-transfer): its records merged with the second
+    version's and the baselines' regenerate its table exactly, with latent among the baselines."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    records, settings = merge_runs([data / "adapt-grasp-aware-v3" / "records.jsonl",
+                                    data / "adapt-grasp-aware-v2" / "records.jsonl",
+                                    data / "adapt-baselines" / "records.jsonl"])
+    assert len(records) == 480  # 20 pairs of each change x 2 seeds x 6 agents
+    summary = summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start", "latent-no-screen",
+                                            "latent"))
+    assert adaptation_table(summary) in (ROOT / "docs" / "grasp-aware.md").read_text()
+    v2 = {(r.pair, r.seed): r.to_dict() for r in records if r.agent == "latent" and r.kind == "target"}
+    for r in records:
+        if r.agent == "latent-transfer" and r.kind == "target":
+            assert {**r.to_dict(), "agent": "latent"} == v2[(r.pair, r.seed)]  # the same code path
