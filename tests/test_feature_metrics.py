@@ -17,16 +17,7 @@ from grammargrasp.feature_metrics import bbox_fill, feature_iou, linear_probe, s
 from grammargrasp.metrics import STOCK_BBOX, STOCK_EXACT, evaluate_checkpoint, sample_stock
 from grammargrasp.rotations import quat_to_matrix
 from grammargrasp.targets import CUBE_ROTATIONS, TargetConfig, generate_targets
-from grammargrasp.train import (
-    AE1Config,
-    AE2Config,
-    AE3Config,
-    load_targets,
-    split_by_group,
-    train_ae1,
-    train_ae2,
-    train_ae3,
-)
+from grammargrasp.train import load_targets, split_by_group
 from grammargrasp.train.data import load_target_extras
 
 torch.set_num_threads(1)
@@ -74,6 +65,8 @@ def test_linear_probe_separates_separable_classes_and_is_deterministic() -> None
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    from grammargrasp.train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
+
     d = tmp_path_factory.mktemp("i10")
     data = tiny_datasets(d, parts=40, samples=80, designs=10, poses=2, seed=5)
     t, f = str(data["targets"]), str(data["fingertips"])
