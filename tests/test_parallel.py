@@ -79,6 +79,14 @@ def test_next_item_prefers_a_key_the_worker_has_met_then_the_queue_order():
     assert next_item(queue, keys, {"z"}) == 3 and queue == [4]  # nothing met: the first left
 
 
+def test_next_item_leaves_a_key_another_worker_has_met_while_a_fresh_key_is_left():
+    keys = ["a", "a", "b", "b"]
+    queue = [0, 1, 2, 3]
+    assert next_item(queue, keys, set(), claimed={"a"}) == 2 and queue == [0, 1, 3]
+    assert next_item(queue, keys, {"b"}, claimed={"a", "b"}) == 3 and queue == [0, 1]
+    assert next_item(queue, keys, {"b"}, claimed={"a", "b"}) == 0 and queue == [1]  # only "a" left: help with it
+
+
 def test_affinity_every_item_comes_back_and_the_first_items_go_to_both_workers():
     items = [(0, 0.3), (1, 0.3)] + [(k, 0.01) for k in (0, 1) for _ in range(3)]
     got = list(map_unordered(worker_pid, items, "process", 2, affinity=lambda it: it[0]))

@@ -91,7 +91,8 @@ def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], backend: str =
     ``affinity(item)`` (process backend): items with the same key go, where possible, to the worker that
     already ran one of them, so what a worker caches for that key (for ``adapt``: a pair's anchored latent
     spaces and compiled scenes) is built once. A free worker takes the first item in ``items`` order whose
-    key it has seen, else the first item left; so no worker idles while items are left."""
+    key it has seen, else the first whose key no worker has met, else the first item left; so no worker
+    idles while items are left."""
     check_backend(backend, workers, address)
     items = list(items)
     if backend == "serial" or (backend == "process" and workers == 1 and initializer is None):
@@ -107,10 +108,15 @@ def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], backend: str =
         yield from _ray_map(fn, items, describe, address, initializer)
 
 
-def next_item(queue: list[int], keys: list, seen: set) -> int:
-    """Pop and return the first index of ``queue`` whose key a worker has ``seen``, else the first index."""
+def next_item(queue: list[int], keys: list, seen: set, claimed: set = frozenset()) -> int:
+    """Pop and return the first index of ``queue`` whose key a worker has ``seen``; else the first whose
+    key no worker has met yet (not in ``claimed``), so two workers do not build the same key's cache;
+    else the first index (a free worker helps with another worker's key rather than idle)."""
     for pos, i in enumerate(queue):
         if keys[i] in seen:
+            return queue.pop(pos)
+    for pos, i in enumerate(queue):
+        if keys[i] not in claimed:
             return queue.pop(pos)
     return queue.pop(0)
 
@@ -144,7 +150,8 @@ def _process_map(fn, items, workers, describe, initializer, affinity):
                     pools[slot] = ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_init,
                                                       initargs=(os.getpid(), initializer))
                     seen[slot] = set()
-                i = next_item(queue, keys, seen[slot]) if affinity is not None else queue.pop(0)
+                claimed = set().union(*seen)
+                i = next_item(queue, keys, seen[slot], claimed) if affinity is not None else queue.pop(0)
                 attempts[i] += 1
                 seen[slot].add(keys[i])
                 running[pools[slot].submit(fn, items[i])] = (slot, i)
