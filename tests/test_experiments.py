@@ -456,6 +456,28 @@ def test_screened_space_keeps_the_best_scored_candidates(world):
     np.testing.assert_array_equal(plain.select(pool, 3), [0, 1, 2])
 
 
+def test_learnt_spread_is_the_rms_latent_offset_of_the_next_best_start_candidates(world):
+    from grammargrasp.experiments import SPREAD_CANDIDATES, SPREAD_RANGE, encode_task
+
+    task = Task(0, 0)
+    ranked = world.ranked_starts(task)
+    assert 2 <= len(ranked) <= SPREAD_CANDIDATES
+    np.testing.assert_array_equal(ranked[0], world.learnt_start(task))  # the learnt start leads
+    assert not world.evaluator(task).starts_in_collision(ranked).any()
+    matched, learnt = world.latent_space(task), world.latent_space(task, spread="learnt")
+    np.testing.assert_array_equal(learnt.z_c, matched.z_c)  # same anchor, another spread
+    s = matched.config.std
+    assert np.all(matched.initial_std() == s)
+    _, z_t, z_g = encode_task(world.grammarizer, world.target(0), world.fingertip(0), world.target(0).environment,
+                              world.start_pose(task))
+    z = world.grammarizer.pose_codes(z_t[None], z_g[None], ranked).astype(np.float64)
+    want = np.clip(np.sqrt(((z[1:] - z[0]) ** 2).mean(axis=0)), SPREAD_RANGE[0] * s, SPREAD_RANGE[1] * s)
+    np.testing.assert_allclose(learnt.initial_std(), want, rtol=1e-12)
+    assert not np.allclose(learnt.initial_std(), s)  # candidates that differ give a spread of their own
+    with pytest.raises(InputError, match="unknown spread"):
+        world.latent_space(task, spread="wide")
+
+
 def test_learnt_start_needs_a_head(files):
     g, _ = ckpt.load_grammarizer(files["weights"])
     g.head = None

@@ -91,8 +91,8 @@ class TaskWorld:
         self._tips: dict[int, Fingertip] = {}
         self._scenes: OrderedDict[Task, GraspEvaluator] = OrderedDict()
         self._codes: dict[Task, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._spaces: dict[tuple[Task, bool], LatentSpace] = {}
-        self._learnt: dict[Task, tuple[np.ndarray, float]] = {}
+        self._spaces: dict[tuple[Task, str, str], LatentSpace] = {}
+        self._learnt: dict[Task, np.ndarray] = {}
 
     def target(self, i: int) -> TargetSample:
         if i not in self._targets:
@@ -144,13 +144,18 @@ class TaskWorld:
         if not self.grammarizer.grasp_aware:
             raise InputError("the learnt start (agent pose-learned-start) needs grasp-aware weights with a grasp "
                              "head: train them with `grammargrasp train ae3 --grasps ...` or use the shipped ones")
+        return self.ranked_starts(task)[0]
+
+    def ranked_starts(self, task: Task) -> np.ndarray:
+        """(m, 7) the task's :data:`SPREAD_CANDIDATES` best-scored collision-free start candidates
+        (:func:`ranked_starts`), the learnt start first; computed once."""
         if task not in self._learnt:
             s = self.target(task.target)
             ev = self.evaluator(task)
             collides = ev.starts_in_collision if self.backend == "serial" else None
-            self._learnt[task] = learnt_start(self.grammarizer, s, self.fingertip(task.fingertip), s.environment,
-                                              collides)
-        return self._learnt[task][0]
+            self._learnt[task] = ranked_starts(self.grammarizer, s, self.fingertip(task.fingertip), s.environment,
+                                               collides, top=SPREAD_CANDIDATES)[0]
+        return self._learnt[task]
 
     def encode(self, task: Task) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(z_C, z_T, z_G) of the task with the latent agent's start pose."""
@@ -160,16 +165,22 @@ class TaskWorld:
                                             self.target(task.target).environment, self.latent_start(task))
         return self._codes[task]
 
-    def latent_space(self, task: Task, screen: str = "first") -> LatentSpace:
-        """The task's latent space (anchored, spread matched; head-screened per ``screen``, a key of
-        :data:`SCREEN_BATCHES`, when the weights have a head), built once: anchoring costs ~0.4 s a task."""
-        if (task, "none") not in self._spaces:
-            self._spaces[(task, "none")] = latent_space(self.grammarizer, *self.encode(task), self.latent_start(task),
-                                                        screen="none")
-        if (task, screen) not in self._spaces:
-            self._spaces[(task, screen)] = screened_space(self.grammarizer, self._spaces[(task, "none")],
-                                                          *self.encode(task)[1:], screen)
-        return self._spaces[(task, screen)]
+    def latent_space(self, task: Task, screen: str = "first", spread: str = "matched") -> LatentSpace:
+        """The task's latent space (anchored; spread ``matched`` to the pose agent's or ``learnt`` from the
+        head, :func:`learnt_spread`; head-screened per ``screen``, a key of :data:`SCREEN_BATCHES`, when the
+        weights have a head), built once: anchoring costs ~0.4 s a task."""
+        if spread not in SPREADS:
+            raise InputError(f"unknown spread {spread!r}: choose one of {', '.join(SPREADS)}")
+        if (task, "none", spread) not in self._spaces:
+            poses = self.ranked_starts(task) if spread == "learnt" else None
+            self._spaces[(task, "none", spread)] = latent_space(self.grammarizer, *self.encode(task),
+                                                                self.latent_start(task), screen="none",
+                                                                spread_poses=poses)
+        if (task, screen, spread) not in self._spaces:
+            plain = self._spaces[(task, "none", spread)]
+            self._spaces[(task, screen, spread)] = screened_space(self.grammarizer, plain, *self.encode(task)[1:],
+                                                                  screen)
+        return self._spaces[(task, screen, spread)]
 
     def transferred_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
                                  screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
@@ -239,6 +250,9 @@ SCREEN_OVERSAMPLE = 4
 SCREEN_BATCHES = {"first": 1, "every": None, "none": 0}
 """Screening modes of the latent agents: batches screened at the start of each phase (None = all)."""
 
+SPREADS = ("matched", "learnt")
+"""The latent agent's initial spread: matched to the pose agent's in pose space, or learnt from the head."""
+
 START_PROPOSALS = 64
 """Grasp proposals on the part's exact mesh that the head ranks for the learnt start."""
 
@@ -255,18 +269,19 @@ def start_proposals(sample: TargetSample, n: int = START_PROPOSALS,
     return finalize_poses(np.asarray(poses, dtype=np.float64), PoseSpaceConfig().workspace)
 
 
-def learnt_start(grammarizer, sample: TargetSample, fingertip: Fingertip, environment: np.ndarray,
-                 collides: Callable[[np.ndarray], np.ndarray] | None = None,
-                 proposals: int = START_PROPOSALS, bank: bool = True) -> tuple[np.ndarray, float]:
-    """(pose (7,), score): the grasp head's best-scored candidate for this pair; no episode is run.
+def ranked_starts(grammarizer, sample: TargetSample, fingertip: Fingertip, environment: np.ndarray,
+                  collides: Callable[[np.ndarray], np.ndarray] | None = None, proposals: int = START_PROPOSALS,
+                  bank: bool = True, top: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(poses (m, 7), scores (m,)), m <= ``top``: the grasp head's best-scored start candidates for this pair,
+    best first, none starting in collision; no episode is run.
 
     The candidates are :func:`start_proposals` (geometric grasp proposals on the exact mesh, the kind the
     head was trained to rank) followed by the head's bank of training grasps placed on the pair (offsets
     from their part's centre of mass added to this part's). Each is scored by the head on
-    ``z_C = E(z_T, F_G, f_FC(pose))`` with the pair's true encodings, and the best whose open hand does not
-    start inside the part or the table wins: ``collides`` ((B, 7) poses -> (B,) bool, the simulator's
-    start-collision check: geometry only, no physics step) removes those, which fail at once whatever
-    the search does around them, and which the head cannot see on a 16^3 grid.
+    ``z_C = E(z_T, F_G, f_FC(pose))`` with the pair's true encodings; ``collides`` ((B, 7) poses -> (B,)
+    bool, the simulator's start-collision check: geometry only, no physics step) removes those whose open
+    hand starts inside the part or the table, which fail at once whatever the search does around them,
+    and which the head cannot see on a 16^3 grid. If every candidate collides, the best one is returned.
     """
     n_t, n_g = grammarizer.ae1.config.grid_n, grammarizer.ae2.config.grid_n
     if sample.voxels.shape[0] != n_t:
@@ -282,26 +297,58 @@ def learnt_start(grammarizer, sample: TargetSample, fingertip: Fingertip, enviro
     _, z_t, z_g = encode_task(grammarizer, sample, fingertip, environment, start_pose(sample))
     scores = np.asarray(grammarizer.pose_scores(z_t[None], z_g[None], pool), dtype=np.float64)
     order = np.argsort(-scores, kind="stable")  # best first, ties by pool order
-    i = int(order[0])
+    chosen = order[:top]
     if collides is not None:
-        for start in range(0, len(order), 64):  # checked in blocks, best first; the first free one wins
+        free: list[int] = []
+        for start in range(0, len(order), 64):  # checked in blocks, best first
             block = order[start : start + 64]
-            free = ~np.asarray(collides(pool[block]), dtype=bool)
-            if free.any():
-                i = int(block[np.argmax(free)])
+            free += [int(i) for i, c in zip(block, collides(pool[block]), strict=True) if not c]
+            if len(free) >= top:
                 break
-    return pool[i], float(scores[i])
+        chosen = np.array(free[:top] or order[:1], dtype=int)
+    return pool[chosen], scores[chosen]
+
+
+def learnt_start(grammarizer, sample: TargetSample, fingertip: Fingertip, environment: np.ndarray,
+                 collides: Callable[[np.ndarray], np.ndarray] | None = None,
+                 proposals: int = START_PROPOSALS, bank: bool = True) -> tuple[np.ndarray, float]:
+    """(pose (7,), score): the grasp head's best-scored start candidate for this pair that does not start
+    in collision (:func:`ranked_starts`); no episode is run."""
+    poses, scores = ranked_starts(grammarizer, sample, fingertip, environment, collides, proposals, bank)
+    return poses[0], float(scores[0])
+
+
+SPREAD_CANDIDATES = 16
+"""Start candidates (the head's best-scored, collision-free) whose z_C offsets set the learnt spread."""
+
+SPREAD_RANGE = (0.25, 4.0)
+"""The learnt spread per component is kept within these multiples of the matched spread."""
+
+
+def learnt_spread(grammarizer, z_t: np.ndarray, z_g: np.ndarray, poses: np.ndarray, matched: float) -> np.ndarray:
+    """(m_C,) per-component exploration std of agent ``latent-spread``, learnt from the head: the RMS offset
+    in z_C (``E(z_T, F_G, f_FC(pose))``) of the pair's next-best start candidates ``poses[1:]`` from the best
+    one ``poses[0]``, within :data:`SPREAD_RANGE` x ``matched``. Where the head sees several grasps as
+    good, the search spreads along the latent directions that separate them; where they agree, it narrows.
+    No episode is run; with fewer than two candidates it is ``matched`` everywhere."""
+    if len(poses) < 2:
+        return np.full(len(np.asarray(grammarizer.pose_codes(z_t[None], z_g[None], poses[:1]))[0]), matched)
+    z = np.asarray(grammarizer.pose_codes(z_t[None], z_g[None], np.asarray(poses)), dtype=np.float64)  # (m, m_C)
+    rms = np.sqrt(((z[1:] - z[0]) ** 2).mean(axis=0))
+    return np.clip(rms, SPREAD_RANGE[0] * matched, SPREAD_RANGE[1] * matched)
 
 
 def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray, p0: np.ndarray,
-                 screen: str = "first") -> LatentSpace:
-    """The latent agent's space: anchored to decode to p0, with exploration matched to the pose agent's,
+                 screen: str = "first", spread_poses: np.ndarray | None = None) -> LatentSpace:
+    """The latent agent's space: anchored to decode to p0, with exploration matched to the pose agent's
+    (or, given ``spread_poses``, the :func:`learnt_spread` of those ranked start candidates, p0 first),
     and head-screened (:data:`SCREEN_OVERSAMPLE`, ``screen`` a key of :data:`SCREEN_BATCHES`) when the
     weights have a grasp head."""
     z_c = pose_anchor(grammarizer, z_c, p0)
     decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
-    space = LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched_latent_std(
-        decode, z_c)))
+    matched = matched_latent_std(decode, z_c)
+    std = None if spread_poses is None else learnt_spread(grammarizer, z_t, z_g, spread_poses, matched)
+    space = LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched), std=std)
     return screened_space(grammarizer, space, z_t, z_g, screen)
 
 
@@ -430,6 +477,7 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent-screened": lambda world: lambda task: world.latent_space(task, screen="every"),
     "latent-no-screen": lambda world: lambda task: world.latent_space(task, screen="none"),
     "latent-transfer": lambda world: world.latent_space,
+    "latent-spread": lambda world: lambda task: world.latent_space(task, spread="learnt"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -443,6 +491,8 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 - ``latent-transfer``: ``latent``, except that after a gripper change its space is anchored on the
   grasp it learned on the (unchanged) part rather than on the new pair's learnt start
   (:meth:`TaskWorld.transferred_latent_space`);
+- ``latent-spread``: ``latent-transfer`` whose initial spread is learnt from the head (:func:`learnt_spread`)
+  rather than matched to the pose agent's: the one agent whose spread in pose space differs at the start;
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
@@ -456,6 +506,7 @@ DEFAULT_AGENTS = ("latent", "pose", "pose-reanchored", "pose-learned-start")
 
 TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-transfer": lambda world: world.transferred_latent_space,
+    "latent-spread": lambda world: world.transferred_latent_space,
 }
 """Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
 

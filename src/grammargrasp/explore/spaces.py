@@ -189,6 +189,8 @@ class LatentSpace:
     """Registry name."""
     screen: Callable[[np.ndarray], np.ndarray] | None = None
     """z_C' (B, k) -> (B,) predicted grasp score (the grasp head); None = no screening."""
+    std: np.ndarray | None = None
+    """(k,) initial policy std per component of delta; None = ``config.std`` for every component."""
     oversample: int = 1
     """With a screen: candidates drawn per executed one; the explorer's loop keeps the best-scored."""
     screen_batches: int | None = None
@@ -207,6 +209,12 @@ class LatentSpace:
             raise InputError("LatentSpace.z_c must be a non-empty finite vector")
         z.setflags(write=False)
         object.__setattr__(self, "z_c", z)
+        if self.std is not None:
+            sd = np.array(self.std, dtype=np.float64).reshape(-1)
+            if sd.shape != z.shape or not (np.isfinite(sd).all() and (sd > 0).all()):
+                raise InputError(f"LatentSpace.std must be {z.size} positive finite numbers")
+            sd.setflags(write=False)
+            object.__setattr__(self, "std", sd)
 
     @property
     def dim(self) -> int:
@@ -216,7 +224,7 @@ class LatentSpace:
         return np.zeros(self.dim)
 
     def initial_std(self) -> np.ndarray:
-        return np.full(self.dim, self.config.std)
+        return np.full(self.dim, self.config.std) if self.std is None else self.std.copy()
 
     def screens(self, batch: int) -> bool:
         """Whether batch ``batch`` (0 = the phase's first) is drawn ``oversample`` times and screened."""

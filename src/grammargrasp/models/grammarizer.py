@@ -136,13 +136,19 @@ class Grammarizer(torch.nn.Module):
         """The head's score of each pose (B, 7) on one pair, given as its true z_T (1, m_T) and z_G (1, m_G)
         (only z_G's F_G slots are used): z_C = E([z_T, F_G, f_FC(pose)]), then the head. -> (B,)"""
         head = self._need_head()
+        return self._out(head.score(self._t(self.pose_codes(z_t, z_g, poses))), isinstance(poses, np.ndarray))
+
+    @torch.no_grad()
+    def pose_codes(self, z_t: Array, z_g: Array, poses: Array) -> Array:
+        """z_C = E([z_T, F_G, f_FC(pose)]) of each pose (B, 7) on one pair (z_T (1, m_T), z_G (1, m_G); only
+        z_G's F_G slots are used). -> (B, m_C)"""
         numpy = isinstance(poses, np.ndarray)
         p = self._t(poses).to(torch.float32)
         k = self.ae2.config.shape_latent
         zt, zg = self._t(z_t).to(torch.float32).reshape(1, -1), self._t(z_g).to(torch.float32).reshape(1, -1)
         f_p = self.ae2.pose_encoder(self.ae2.pose_features(p))
         z_gt = torch.cat([zt.expand(len(p), -1), zg[:, :k].expand(len(p), -1), f_p], dim=1)
-        return self._out(head.score(self.ae3.encode(z_gt)), numpy)
+        return self._out(self.ae3.encode(z_gt), numpy)
 
     @torch.no_grad()
     def start_candidates(self, target_voxels: Array, physical: Array, environment: Array,
