@@ -73,3 +73,35 @@ def test_the_third_grasp_aware_tables_come_from_the_committed_records():
     for r in records:
         if r.agent == "latent-transfer" and r.kind == "target":
             assert {**r.to_dict(), "agent": "latent"} == v2[(r.pair, r.seed)]  # the same code path
+
+
+def _signed(figure: str) -> str:
+    """'29.1% [-16.7%, 54.8%]' (the report's form) -> '+29.1 % [-16.7, +54.8]' (the doc's)."""
+    import re
+
+    v, lo, hi = (float(x) for x in re.findall(r"-?\d+\.\d+", figure))
+    return f"{v:+.1f} % [{lo:+.1f}, {hi:+.1f}]"
+
+
+@pytest.mark.parametrize("folders, baselines, rows", [
+    (["seed0-spread", "seed0-v3", "seed0-reanch"], ("latent", "pose-reanchored"),
+     [("1", "latent"), ("1", "pose-reanchored")]),
+    (["seed1"], ("latent-transfer", "latent", "pose-reanchored"),
+     [("2", "latent-transfer"), ("2", "pose-reanchored")]),
+])
+def test_the_latent_spread_validation_figures_come_from_the_committed_records(folders, baselines, rows):
+    """docs/grasp-aware.md, `latent-spread` on the validation split: each improvement row (phase 2 and
+    phase 1, all changes) is the committed records' report figure."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data" / "val-latent-spread"
+    records, settings = merge_runs([data / f / "records.jsonl" for f in folders])
+    assert settings["split"] == "val"
+    table = adaptation_table(summarize(records, baselines=baselines))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for set_name, baseline in rows:
+        line = next(x for x in table.splitlines() if x.startswith(f"| latent-spread vs {baseline} | all |"))
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert f"| {set_name} | `{baseline}` | {_signed(cells[2])} | {_signed(cells[4])} |" in doc
