@@ -160,7 +160,7 @@ def test_adapt_command_refuses_bad_arguments_in_one_line(files, tmp_path):
 
     cases = [(["--workers", "0"], "--workers"), (["--address", "auto"], "--address"),
              (["--agents", "latent,bogus"], "bogus"), (["--threshold", "1.5"], "--threshold"),
-             (["--baselines", "pose,bogus"], "bogus")]
+             (["--baselines", "pose,bogus"], "bogus"), (["--agents", "pose-knn-prior"], "--grasps")]
     for extra, needle in cases:
         proc = run_cli(*_adapt_args(files, tmp_path / "bad", *extra))
         assert proc.returncode == 2 and needle in proc.stderr, (extra, proc.stderr)
@@ -476,6 +476,41 @@ def test_learnt_spread_is_the_rms_latent_offset_of_the_next_best_start_candidate
     assert not np.allclose(learnt.initial_std(), s)  # candidates that differ give a spread of their own
     with pytest.raises(InputError, match="unknown spread"):
         world.latent_space(task, spread="wide")
+
+
+def test_knn_prior_moves_a_training_parts_own_grasps_back_onto_it(files):
+    """The kNN prior (agent pose-knn-prior) uses only train-split pairs; on a training part with k = 1 its
+    mean is the quality-weighted mean of that part's own successful grasps (those of the best one's mode)."""
+    import h5py
+
+    from grammargrasp.grasps.prior import MIN_STD, _variants, build_prior, from_part, part_frame, to_part
+    from grammargrasp.io import read_target
+
+    prior = build_prior(files["grasps"], files["targets"])
+    with h5py.File(files["grasps"]) as g:
+        split, target, pair = g["pairs/split"][:], g["pairs/target"][:], g["pairs/pair"][:]
+        cp, ok, pose = g["candidates/pair"][:], g["candidates/success"][:], g["candidates/pose"][:]
+    train_hits = {int(target[i]) for i in np.flatnonzero(split == 0) if ok[cp == pair[i]].any()}
+    assert len(prior.descriptors) == sum(ok[cp == pair[i]].any() for i in np.flatnonzero(split == 0))
+    t = min(train_hits)
+    s = read_target(files["targets"], t)
+    com, yaw = part_frame(s.voxels, s.physical, prior.extent)
+    own = pose[ok & np.isin(cp, pair[(split == 0) & (target == t)])]
+    np.testing.assert_allclose(to_part(from_part(own, com, yaw), com, yaw)[:, :3], own[:, :3], atol=1e-12)
+    mean, std = prior.fit(s.voxels, s.physical, k=1)
+    assert np.isclose(np.linalg.norm(mean[3:]), 1.0) and mean[3] >= 0
+    assert (std[:3] >= MIN_STD[0]).all() and (std[3:] >= MIN_STD[1]).all()
+    sym = _variants(own, com)[:, :, :3].reshape(-1, 3)  # its grasps and their symmetric twins
+    lo, hi = sym.min(axis=0) - 1e-9, sym.max(axis=0) + 1e-9
+    assert np.all((lo <= mean[:3]) & (mean[:3] <= hi))  # a weighted mean of its own grasps' positions
+    again = prior.fit(s.voxels, s.physical, k=1)
+    np.testing.assert_array_equal(again[0], mean)  # deterministic
+    with TaskWorld(files["targets"], files["fingertips"], grasps=files["grasps"]) as w:
+        space = w.knn_prior_space(Task(t, 0))
+        np.testing.assert_allclose(space.anchor, prior.fit(s.voxels, s.physical)[0], atol=1e-12)
+        assert space.name == "pose-knn-prior" and space.initial_std().shape == (7,)
+    with TaskWorld(files["targets"], files["fingertips"]) as w, pytest.raises(InputError, match="--grasps"):
+        w.knn_prior_space(Task(t, 0))
 
 
 def test_learnt_start_needs_a_head(files):

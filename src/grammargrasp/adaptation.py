@@ -112,11 +112,13 @@ class WorldSpec:
     """Fingertip dataset (.h5)."""
     weights: str | None = None
     """AE3 checkpoint or run folder; None = the shipped weights (installed with the package on every node)."""
+    grasps: str | None = None
+    """Grasp dataset of the kNN prior (agent pose-knn-prior); None = no prior."""
 
     def check_readable(self) -> None:
         import socket
 
-        for p in (self.targets, self.fingertips, self.weights):
+        for p in (self.targets, self.fingertips, self.weights, self.grasps):
             if p is not None and not Path(p).exists():
                 raise InputError(f"{socket.gethostname()} cannot read {p}: put the datasets and weights on a path "
                                  "that every worker shares (the same absolute path on each node)")
@@ -126,7 +128,8 @@ class WorldSpec:
 
         self.check_readable()
         # scenes of up to 16 tasks stay compiled: runs arrive in any order (longest first), not pair by pair
-        return TaskWorld(self.targets, self.fingertips, weights.load(self.weights)[0], max_scenes=16)
+        return TaskWorld(self.targets, self.fingertips, weights.load(self.weights)[0], max_scenes=16,
+                         grasps=self.grasps)
 
 
 @dataclass(frozen=True)
@@ -188,7 +191,7 @@ def select_pairs(world: TaskWorld, config: AdaptExperiment, out: Path, training:
     A folder that holds an experiment with other settings is refused, naming the settings that differ."""
     pairs_file = out / "pairs.json"
     settings = {**config_json(config), "targets": world.targets_path, "fingertips": world.fingertips_path,
-                "weights": weights_id}
+                "weights": weights_id, **({"grasps": world.grasps_path} if world.grasps_path else {})}
     if pairs_file.exists():
         saved = json.loads(pairs_file.read_text())
         old = saved["settings"] if isinstance(saved["settings"], dict) else json.loads(saved["settings"])
@@ -224,7 +227,7 @@ def run_experiment(spec: WorldSpec, config: AdaptExperiment, out: Path, training
         raise InputError(f"unknown agent(s) {', '.join(unknown) or '(none)'}: choose from {', '.join(AGENTS)}")
     out.mkdir(parents=True, exist_ok=True)
     spec.check_readable()
-    with TaskWorld(spec.targets, spec.fingertips) as world:  # the pre-search needs the simulator only
+    with TaskWorld(spec.targets, spec.fingertips, grasps=spec.grasps) as world:  # the pre-search: simulator only
         pairs = select_pairs(world, config, out, training, weights_id, progress)
     records_file = out / "records.jsonl"
     done = {}
@@ -271,13 +274,14 @@ class AdaptResult:
 def run_adapt(targets: str | Path, fingertips: str | Path, out: str | Path,
               config: AdaptExperiment = AdaptExperiment(), weights: str | Path | None = None,
               backend: str = "serial", workers: int = 1, address: str | None = None, episode_logs: bool = True,
-              progress: bool = True) -> AdaptResult:
+              progress: bool = True, grasps: str | Path | None = None) -> AdaptResult:
     """Run (or resume) the adaptation experiment into ``out``: what ``grammargrasp adapt`` runs.
 
     Checks that the datasets open and that the weights' grid is the targets', then runs
     :func:`run_experiment` (pairs in OUT/pairs.json, records in OUT/records.jsonl, resumable).
     ``weights``: an AE3 checkpoint or run folder, a shipped name, or None for the shipped grasp-aware
-    weights. ``explore.summarize(result.records)`` gives the tables' figures.
+    weights. ``grasps``: the grasp dataset of agent ``pose-knn-prior``'s prior (its train split only).
+    ``explore.summarize(result.records)`` gives the tables' figures.
     """
     from . import weights as shipped
     from .dataset import open_dataset
@@ -293,8 +297,15 @@ def run_adapt(targets: str | Path, fingertips: str | Path, out: str | Path,
     if grammarizer.ae1.config.grid_n != grid_t:
         raise InputError(f"the weights are for a {grammarizer.ae1.config.grid_n}^3 target grid, {targets} is "
                          f"{grid_t}^3: use matching weights or data")
+    if "pose-knn-prior" in config.agents and grasps is None:
+        raise InputError("agent pose-knn-prior needs a grasp dataset for its prior: pass --grasps GRASPS.h5 "
+                         "(made by `grammargrasp data grasps`)")
+    if grasps is not None:
+        with open_dataset(grasps, "grasps", ("candidates/pose",)):
+            pass
     spec = WorldSpec(str(targets.resolve()), str(fingertips.resolve()),
-                     None if weights is None else str(shipped.resolve(weights).resolve()))
+                     None if weights is None else str(shipped.resolve(weights).resolve()),
+                     None if grasps is None else str(Path(grasps).resolve()))
     records = run_experiment(spec, config, out, side.get("training"), side.get("weights_sha256", ""),
                              backend=backend, workers=workers, address=address, progress=progress,
                              episode_logs=episode_logs)

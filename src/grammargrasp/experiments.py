@@ -82,8 +82,10 @@ class TaskWorld:
     """Loads, simulates and encodes tasks; caches what is costly (geometry, compiled scenes, z_C)."""
 
     def __init__(self, targets: str | Path, fingertips: str | Path, grammarizer=None, backend: str = "serial",
-                 workers: int = 1, episode_config=None, max_scenes: int = 2) -> None:
+                 workers: int = 1, episode_config=None, max_scenes: int = 2, grasps: str | Path | None = None) -> None:
         self.targets_path, self.fingertips_path = str(targets), str(fingertips)
+        self.grasps_path = None if grasps is None else str(grasps)
+        self._prior = None
         self.grammarizer = grammarizer
         self.backend, self.workers, self.episode_config = backend, workers, episode_config
         self.max_scenes = max_scenes
@@ -201,6 +203,19 @@ class TaskWorld:
         z_c, z_t, z_g = encode_task(self.grammarizer, s, self.fingertip(after.fingertip), s.environment, learned)
         new = latent_space(self.grammarizer, z_c, z_t, z_g, learned, screen=screen)
         return new, np.zeros(new.dim)
+
+    def knn_prior_space(self, task: Task) -> ReanchoredPoseSpace:
+        """The raw pose relative to the kNN grasp prior's mean, with its spread (``pose-knn-prior``;
+        :mod:`grammargrasp.grasps.prior`): training grasps re-used without a latent space."""
+        if self.grasps_path is None:
+            raise InputError("agent pose-knn-prior needs a grasp dataset for its prior: pass --grasps GRASPS.h5")
+        if self._prior is None:
+            from .grasps.prior import build_prior
+
+            self._prior = build_prior(self.grasps_path, self.targets_path)
+        s = self.target(task.target)
+        mean, std = self._prior.fit(s.voxels, s.physical)
+        return ReanchoredPoseSpace(mean, std=std, name="pose-knn-prior")
 
     def learned_start_pose_space(self, task: Task) -> ReanchoredPoseSpace:
         """The pose agent re-anchored on the learnt start (``pose-learned-start``): the latent agent's start
@@ -481,6 +496,7 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
+    "pose-knn-prior": lambda world: world.knn_prior_space,
 }
 """Agents by name: ``AGENTS[name](world)`` is the agent's task -> search space. One entry adds an agent.
 
@@ -498,7 +514,10 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
   the new prior pose plus the learned offset (the relative transfer the latent agent gets);
 - ``pose-learned-start``: the raw pose relative to the learnt start (needs grasp-aware weights): a better
-  start without a better search space.
+  start without a better search space;
+- ``pose-knn-prior``: the raw pose relative to the mean of a kNN grasp prior (the successful training
+  grasps of the 5 most similar training parts moved onto the part, :mod:`grammargrasp.grasps.prior`;
+  needs ``--grasps``), with the prior's spread: training grasps re-used without a latent space.
 
 Every agent gets the same budget, window, success rule, simulator and initial spread in pose space.
 """

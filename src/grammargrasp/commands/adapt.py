@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--report RECORDS rebuilds those from committed records without simulating.")
     p.add_argument("--targets", type=Path, help="target dataset (.h5)")
     p.add_argument("--fingertips", type=Path, help="fingertip dataset (.h5)")
+    p.add_argument("--grasps", type=Path, default=None, metavar="GRASPS.h5",
+                   help="grasp dataset (`grammargrasp data grasps`) whose train-split grasps make agent "
+                   "pose-knn-prior's prior; needed only by that agent")
     p.add_argument("--weights", default=None,
                    help="AE3 checkpoint or run folder, or a shipped name: grasp-aware (the default) or "
                    "random-pairing (the paper's pairing, for the ablation)")
@@ -96,7 +99,8 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
 def merge_runs(paths: list[Path]) -> tuple[list, dict | None]:
     """Records of several adapt runs on the same pairs and settings (each with its own agents), merged.
 
-    The runs must share their pairs (pairs.json) and every setting but the agents and the weights; a
+    The runs must share their pairs (pairs.json) and every setting but the agents, the weights and the
+    grasp dataset of the kNN prior; a
     (agent, pair, seed) present twice is refused. -> (records, settings with the agents joined and the
     weights per agent)."""
     from ..errors import InputError
@@ -117,7 +121,7 @@ def merge_runs(paths: list[Path]) -> tuple[list, dict | None]:
     first = infos[0][1].get("settings")
     if len(infos) == 1 or first is None:
         return records, first
-    shared = ("agents", "weights")
+    shared = ("agents", "weights", "grasps")
     settings = {**{k: v for k, v in first.items() if k not in shared}, "agents": [], "weights_by_agent": {}}
     for path, info in infos:
         s = info.get("settings") or {}
@@ -155,7 +159,7 @@ def adapt_command(args: argparse.Namespace) -> dict:
                              seed=args.seed)
     r = run_adapt(args.targets, args.fingertips, args.out, config, args.weights,
                   backend=args.backend or ("process" if args.workers > 1 else "serial"), workers=args.workers,
-                  address=args.address, episode_logs=not args.no_episode_logs)
+                  address=args.address, episode_logs=not args.no_episode_logs, grasps=args.grasps)
     return write_report(r.records, args.out, args.window, args.threshold, r.settings, args.json, _baselines(args))
 
 

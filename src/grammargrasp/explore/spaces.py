@@ -126,6 +126,8 @@ class ReanchoredPoseSpace:
     """Spread and workspace (``start`` is not used: the mean starts at no offset)."""
     name: str = "pose-reanchored"
     """Registry name."""
+    std: np.ndarray | None = None
+    """(7,) initial spread [position (m) x 3, quaternion x 4]; None = the pose agent's (``config``)."""
 
     def __post_init__(self) -> None:
         a = np.array(self.anchor, dtype=np.float64).reshape(-1)
@@ -134,6 +136,12 @@ class ReanchoredPoseSpace:
         a[3:] /= np.linalg.norm(a[3:])
         a.setflags(write=False)
         object.__setattr__(self, "anchor", a)
+        if self.std is not None:
+            sd = np.array(self.std, dtype=np.float64).reshape(-1)
+            if sd.size != 7 or not (np.isfinite(sd).all() and (sd > 0).all()):
+                raise InputError("ReanchoredPoseSpace.std must be 7 positive finite numbers")
+            sd.setflags(write=False)
+            object.__setattr__(self, "std", sd)
 
     @property
     def dim(self) -> int:
@@ -143,7 +151,7 @@ class ReanchoredPoseSpace:
         return np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 
     def initial_std(self) -> np.ndarray:
-        return PoseSpace(self.config).initial_std()
+        return PoseSpace(self.config).initial_std() if self.std is None else self.std.copy()
 
     def absolute(self, params: np.ndarray) -> np.ndarray:
         """(B, 7) relative parameters -> (B, 7) absolute parameters (before normalisation)."""
