@@ -105,3 +105,26 @@ def test_the_latent_spread_validation_figures_come_from_the_committed_records(fo
         line = next(x for x in table.splitlines() if x.startswith(f"| latent-spread vs {baseline} | all |"))
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert f"| {set_name} | `{baseline}` | {_signed(cells[2])} | {_signed(cells[4])} |" in doc
+
+
+@pytest.mark.parametrize("folders, set_name, candidates", [
+    (["val-knn-prior/seed0", "val-latent-spread/seed0-spread", "val-latent-spread/seed0-v3",
+      "val-latent-spread/seed0-reanch"], "1", ("latent", "pose-reanchored")),
+    (["val-knn-prior/seed1", "val-latent-spread/seed1"], "2", ("latent-transfer", "pose-reanchored")),
+])
+def test_the_knn_prior_validation_figures_come_from_the_committed_records(folders, set_name, candidates):
+    """docs/grasp-aware.md, `pose-knn-prior` on the validation split: each row against it is the committed
+    records' report figure."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    records, settings = merge_runs([data / f / "records.jsonl" for f in folders])
+    assert settings["split"] == "val" and "pose-knn-prior" in settings["agents"]
+    table = adaptation_table(summarize(records, baselines=("pose-knn-prior", "pose-reanchored")))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for agent in candidates:
+        line = next(x for x in table.splitlines() if x.startswith(f"| {agent} vs pose-knn-prior | all |"))
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert f"| {set_name} | `{agent}` | {_signed(cells[2])} | {_signed(cells[4])} |" in doc
