@@ -8,7 +8,7 @@ from ..errors import InputError
 from .argtypes import positive_int
 
 _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_error_deg", "latent_accuracy",
-            "head_auc",
+            "head_auc", "masked_fingertip_mse", "masked_fingertip_pose_mse",
             "target_iou", "fingertip_iou")
 
 
@@ -32,6 +32,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "without it AE3 is trained on random pairs, the paper's pairing (docs/grasps.md)")
     p.add_argument("--head-weight", type=float, default=1.0,
                    help="weight of the grasp head's success cross-entropy (ae3 --grasps; default 1)")
+    p.add_argument("--mask", action="store_true",
+                   help="the masked AE3 (ae3 --grasps): a learned mask token, and every successful triple also "
+                   "reconstructed from a copy with its fingertip slots (F_G) hidden, so that AE3 can propose a "
+                   "fingertip for a part (docs/design.md)")
+    p.add_argument("--mask-schedule", metavar="P1,P2,P3,P4",
+                   help="probabilities of the masking modes fingertip, fingertip_part, fingertip_pose, "
+                   "fingertip_target (implies --mask; default 0.5,0.2,0.2,0.1)")
     p.add_argument("--epochs", type=int, default=50, help="maximum epochs (default 50)")
     p.add_argument("--batch-size", type=positive_int, default=256, help="samples or pairs per step (default 256)")
     p.add_argument("--latent", type=positive_int, help="latent size m_T / m_G / m_C (default 32 / 48 / 32)")
@@ -44,6 +51,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last epoch")
     p.add_argument("--json", help="write the result as JSON here")
     p.set_defaults(func=run)
+
+
+def _schedule(args: argparse.Namespace) -> tuple[float, ...] | None:
+    """--mask / --mask-schedule -> AE3Config.mask_schedule (None: the unmasked AE3)."""
+    if args.mask_schedule:
+        try:
+            return tuple(float(v) for v in args.mask_schedule.split(","))
+        except ValueError:
+            raise InputError(f"--mask-schedule {args.mask_schedule!r}: give four probabilities, e.g. "
+                             "0.5,0.2,0.2,0.1") from None
+    if args.mask:
+        from ..train.mask import MASK_SCHEDULE
+
+        return MASK_SCHEDULE
+    return None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
 
             ae1, ae2 = (str(resolve(a)) if a in NAMED else a for a in (args.ae1, args.ae2))
             cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=ae1, ae2=ae2,
-                                grasps=args.grasps or "", head_weight=args.head_weight, **common), train_ae3
+                                grasps=args.grasps or "", head_weight=args.head_weight,
+                                mask_schedule=_schedule(args), **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
     res = fn(cfg, resume=args.resume)

@@ -87,6 +87,10 @@ class FusionAEConfig:
     """m_C, size of z_C; must be < m_T + m_G."""
     hidden: tuple[int, ...] = (128, 128)
     """Hidden widths of the encoder MLP (the decoder mirrors them)."""
+    mask_token: bool = False
+    """A learned mask token: one value per z_GT slot, in standardised units, that stands in for the
+    slots a mask hides (the masked AE3 of docs/design.md, ``train ae3 --mask``). False: no token, and
+    the weights are exactly those of an AE3 without the option."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.latent < self.target_latent + self.fingertip_latent:
@@ -207,7 +211,11 @@ class FingertipAE(nn.Module):
 
 class FusionAE(nn.Module):
     """AE3. z_GT = [z_T, z_G] is standardised per element (training-split constants), encoded by an
-    MLP to z_C (eq. 9) and decoded back (eq. 13); z^_T and z^_G are the fixed slices [:m_T], [m_T:]."""
+    MLP to z_C (eq. 9) and decoded back (eq. 13); z^_T and z^_G are the fixed slices [:m_T], [m_T:].
+
+    With ``config.mask_token`` the encoder also takes a mask: the hidden slots of the standardised
+    z_GT are replaced by the learned ``mask`` parameter (m_T + m_G values, zero at init), so that a
+    z_C can be made from a target and a pose with the fingertip unknown."""
 
     def __init__(self, config: FusionAEConfig) -> None:
         super().__init__()
@@ -216,6 +224,8 @@ class FusionAE(nn.Module):
         self.encoder = mlp([m, *c.hidden, c.latent])
         self.decoder = mlp([c.latent, *reversed(c.hidden), m])
         _buffers(self, "z", m)
+        if c.mask_token:  # registered last, and only then: an unmasked AE3 keeps its state dict and init
+            self.mask = nn.Parameter(torch.zeros(m))
 
     def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         self.z_mean.copy_(mean)
@@ -224,9 +234,15 @@ class FusionAE(nn.Module):
     def normalise(self, z_gt: torch.Tensor) -> torch.Tensor:
         return (z_gt - self.z_mean) / self.z_std
 
-    def encode(self, z_gt: torch.Tensor) -> torch.Tensor:
-        """z_GT (B, m_T + m_G) -> z_C (B, m_C)."""
-        return self.encoder(self.normalise(z_gt))
+    def encode(self, z_gt: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """z_GT (B, m_T + m_G) -> z_C (B, m_C). ``mask`` (B or 1, m_T + m_G) bool: slots to hide behind
+        the mask token (only with ``config.mask_token``); the values of z_GT there are ignored."""
+        z = self.normalise(z_gt)
+        if mask is not None:
+            if not self.config.mask_token:
+                raise ValueError("this AE3 has no mask token: train it with `train ae3 --mask`")
+            z = torch.where(mask.to(z.device), self.mask.expand_as(z), z)
+        return self.encoder(z)
 
     def decode_normalised(self, z_c: torch.Tensor) -> torch.Tensor:
         return self.decoder(z_c)  # (B, m_T + m_G), standardised

@@ -163,6 +163,36 @@ class Grammarizer(torch.nn.Module):
         scores = head.score(z_c)
         return self._out(bank, numpy), self._out(z_c, numpy), self._out(scores, numpy)
 
+    @property
+    def masked(self) -> bool:
+        """True when AE3 has a learned mask token (``train ae3 --mask``): it can propose a fingertip."""
+        return bool(self.ae3.config.mask_token)
+
+    @torch.no_grad()
+    def encode_without_fingertip(self, target_voxels: Array, physical: Array, environment: Array,
+                                 pose: Array | None) -> Array:
+        """z_C (B, m_C) of a target with its fingertip unknown: F_G hidden behind the mask token, and F_p
+        too when ``pose`` is None (the target alone). Needs a masked AE3 (:attr:`masked`)."""
+        from ..train.mask import fingertip_mask
+
+        numpy = isinstance(physical, np.ndarray)
+        z_t = self.ae1.encode(self._t(target_voxels), self._t(physical), self._t(environment))  # (B, m_T)
+        k, m_g, m_t = self.ae2.config.shape_latent, self.ae2.config.latent, self.ae3.config.target_latent
+        z_g = self.ae3.z_mean[None, m_t:].expand(len(z_t), m_g).clone()  # hidden slots: any value, masked
+        if pose is not None:
+            z_g[:, k:] = self.ae2.pose_encoder(self.ae2.pose_features(self._t(pose)))
+        mask = fingertip_mask(m_t, k, m_g, with_pose=pose is None)
+        return self._out(self.ae3.encode(torch.cat([z_t, z_g], dim=1), mask), numpy)
+
+    @torch.no_grad()
+    def decode_fingertip(self, z_c: Array) -> tuple[Array, Array]:
+        """z_C (B, m_C) -> (fingertip occupancy probability (B, n_f, n_f, n_f), pose (B, 7)): AE3's decoder,
+        then AE2's voxel and pose decoders; the target is not decoded."""
+        numpy = isinstance(z_c, np.ndarray)
+        _, z_g = self.ae3.split(self.ae3.decode(self._t(z_c)))
+        vox, pose = self.ae2.decode(z_g)
+        return self._out(vox, numpy), self._out(pose, numpy)
+
     @torch.no_grad()
     def decode_pose(self, z_c: Array) -> Array:
         """z_C (B, m_C) -> pose (B, 7) only: AE3 decoder, then AE2's pose decoder on the F_p slots."""

@@ -121,11 +121,25 @@ class AE3Config(TrainConfig):
     """Adam steps of the AE2 pose-path fit on grasp poses, before AE3 (grasp-aware; deterministic)."""
     bank: int = 2048
     """Successful training grasps kept in the head as start candidates (grasp-aware)."""
+    mask_schedule: tuple[float, ...] | None = None
+    """The masked AE3 (grasp-aware only; docs/design.md): probabilities of the masking modes of
+    ``train.mask.MASK_MODES`` for the masked copy of every successful triple (``--mask`` takes
+    ``train.mask.MASK_SCHEDULE``). None: no mask token, no masked copies (the unmasked AE3)."""
+    mask_weight: float = 1.0
+    """Weight of the masked copies' reconstruction and pose terms beside the unmasked ones."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.grasps and (self.pose_steps < 0 or self.bank < 1 or self.latent_noise < 0):
             raise ValueError("pose_steps must be >= 0, bank >= 1 and latent_noise >= 0")
+        if self.mask_schedule is not None:
+            from .mask import check_schedule
+
+            if not self.grasps:
+                raise ValueError("the masked AE3 (mask_schedule) is trained on grasps: give grasps (--grasps)")
+            check_schedule(tuple(self.mask_schedule))
+            if not self.mask_weight > 0:
+                raise ValueError(f"mask_weight must be > 0, got {self.mask_weight}")
 
 
 @dataclass(frozen=True)

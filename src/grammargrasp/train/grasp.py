@@ -43,6 +43,7 @@ from .config import AE3Config
 from .data import FingertipArrays, TargetArrays, split_by_group
 from .jobs import target_range
 from .loop import Job
+from .mask import draw_masks, fingertip_mask
 
 log = logging.getLogger(__name__)
 SPLITS = ("train", "val", "test")
@@ -178,6 +179,23 @@ def _target_train_rows(targets: TargetArrays, cfg: AE3Config) -> torch.Tensor:
     return torch.from_numpy(rows["train"])
 
 
+def _recon_terms(ae3, ae2, z_c: torch.Tensor, zgt: torch.Tensor, true_pose: torch.Tensor, noise: float,
+                 gen: torch.Generator, k_g: int) -> dict[str, torch.Tensor]:
+    """Eq. (18)'s reconstruction terms of positives: z_C (+ noise) decoded against the whole z_GT."""
+    if noise > 0:
+        z_c = z_c + noise * torch.randn(z_c.shape, generator=gen).to(z_c.device)
+    zn_hat = ae3.decode_normalised(z_c)
+    err = (ae3.normalise(zgt) - zn_hat).square()
+    m_t = ae3.config.target_latent
+    zg_hat = (zn_hat * ae3.z_std + ae3.z_mean)[:, m_t:]
+    return {"recon": err.mean(), "latent_t": err[:, :m_t].mean(), "latent_g": err[:, m_t:].mean(),
+            "pose": pose_loss(ae2.pose_decoder(zg_hat[:, k_g:]), true_pose)}
+
+
+def _weigh(cfg: AE3Config, t: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    return {"recon": t["recon"], "latent": cfg.alpha * (t["latent_t"] + t["latent_g"]), "pose": cfg.beta * t["pose"]}
+
+
 def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: torch.device,
               g_init: torch.Generator) -> Job:
     """The grasp-aware AE3 job for :func:`..train.loop.fit` (module docstring)."""
@@ -196,7 +214,7 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     k_g = ae2.config.shape_latent
     pos_tr = tr[g.success[tr].bool()]
     arch = FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
-                          latent=cfg.latent or 32, hidden=cfg.hidden)
+                          latent=cfg.latent or 32, hidden=cfg.hidden, mask_token=cfg.mask_schedule is not None)
     ae3 = fresh_model(arch, g_init)
     head = fresh_model(GraspHeadConfig(latent=arch.latent, hidden=cfg.head_hidden, bank=cfg.bank), g_init)
     mean, std = standardiser(z_gt(pos_tr))
@@ -218,28 +236,34 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
         l_head = F.binary_cross_entropy_with_logits(logit, succ)
         l_qual = (q_hat - qual).square().mean()
         pos = succ > 0.5
+        parts = {}
         if pos.any():
-            zc_p = z_c[pos]
-            if cfg.latent_noise > 0:  # noise drawn from the batch's rows: a resume sees the same noise
-                gen = torch.Generator().manual_seed(int(rows.sum()) * 1_000_003 + len(rows))
-                zc_p = zc_p + cfg.latent_noise * torch.randn(zc_p.shape, generator=gen).to(dev)
-            zn_hat = ae3.decode_normalised(zc_p)
-            err = (ae3.normalise(zgt[pos]) - zn_hat).square()
-            l_recon = err.mean()
-            m_t = arch.target_latent
-            l_t, l_g = err[:, :m_t].mean(), err[:, m_t:].mean()
-            zg_hat = (zn_hat * ae3.z_std + ae3.z_mean)[:, m_t:]
-            l_pose = pose_loss(ae2.pose_decoder(zg_hat[:, k_g:]), ae2.normalise_pose(g.pose[rows][pos.cpu()].to(dev)))
+            gen = torch.Generator().manual_seed(int(rows.sum()) * 1_000_003 + len(rows))  # from the batch's rows:
+            true_pose = ae2.normalise_pose(g.pose[rows][pos.cpu()].to(dev))               # a resume sees the same draws
+            parts = _recon_terms(ae3, ae2, z_c[pos], zgt[pos], true_pose, cfg.latent_noise, gen, k_g)
+            total = sum(_weigh(cfg, parts).values())
+            if cfg.mask_schedule is not None:  # the masked copies (train/mask.py), drawn after the noise
+                mask = draw_masks(int(pos.sum()), arch.target_latent, k_g, arch.fingertip_latent,
+                                  tuple(cfg.mask_schedule), gen).to(dev)
+                masked = _recon_terms(ae3, ae2, ae3.encode(zgt[pos], mask), zgt[pos], true_pose, cfg.latent_noise,
+                                      gen, k_g)
+                total = total + cfg.mask_weight * sum(_weigh(cfg, masked).values())
+                parts |= {f"masked_{k}": v for k, v in masked.items()}
         else:
-            l_recon = l_t = l_g = l_pose = z_c.sum() * 0.0
-        total = (l_recon + cfg.alpha * (l_t + l_g) + cfg.beta * l_pose + cfg.head_weight * l_head
-                 + cfg.quality_weight * l_qual)
-        return total, {"recon": l_recon, "latent_t": l_t, "latent_g": l_g, "pose": l_pose, "head": l_head,
-                       "quality": l_qual}
+            zero = z_c.sum() * 0.0
+            parts = {"recon": zero, "latent_t": zero, "latent_g": zero, "pose": zero}
+            total = zero
+            if cfg.mask_schedule is not None:
+                parts |= {f"masked_{k}": zero for k in ("recon", "latent_t", "latent_g", "pose")}
+        total = total + cfg.head_weight * l_head + cfg.quality_weight * l_qual
+        return total, {**parts, "head": l_head, "quality": l_qual}
 
     @torch.no_grad()
     def metrics(m: Grammarizer) -> dict:
-        return grasp_metrics(m, z_gt, g, va)
+        out = grasp_metrics(m, z_gt, g, va)
+        if cfg.mask_schedule is not None:
+            out |= masked_metrics(m, z_gt, g, va)
+        return out
 
     info = {"normalisation": {"z_mean": mean.tolist(), "z_std": std.tolist()},
             "ae1_sha256": side1["weights_sha256"], "ae2_sha256": side2["weights_sha256"],
@@ -271,6 +295,23 @@ def grasp_metrics(m: Grammarizer, z_gt, g: GraspArrays, rows: torch.Tensor) -> d
             "quality_mae": float((q_hat - g.quality[rows]).abs().mean()),
             "pose_error_mm": float(mm.median()), "pose_error_deg": float(deg.median()),
             "latent_mse": float(zn_err), "candidates": int(len(rows)), "positives": int(pos.sum())}
+
+
+@torch.no_grad()
+def masked_metrics(m: Grammarizer, z_gt, g: GraspArrays, rows: torch.Tensor) -> dict:
+    """How well the masked AE3 completes F_G on the positives of ``rows``: the standardised squared error
+    of the completed F_G slots with F_G hidden (target and pose given) and with F_G and F_p hidden (the
+    target alone), beside 1.0, the error of always answering the training mean."""
+    pos = rows[g.success[rows].bool()]
+    zgt = z_gt(pos)
+    c = m.ae3.config
+    k_g = m.ae2.config.shape_latent
+    fg = slice(c.target_latent, c.target_latent + k_g)
+    out = {}
+    for key, with_pose in (("masked_fingertip_mse", False), ("masked_fingertip_pose_mse", True)):
+        z_hat = m.ae3.decode(m.ae3.encode(zgt, fingertip_mask(c.target_latent, k_g, c.fingertip_latent, with_pose)))
+        out[key] = float((m.ae3.normalise(z_hat) - m.ae3.normalise(zgt))[:, fg].square().mean())
+    return out
 
 
 def head_report(checkpoint: str | Path, grasps: str | Path, targets: str | Path, fingertips: str | Path,
