@@ -76,7 +76,8 @@ def register(subparsers) -> None:
                               "grip to find the least holding force (docs/simulator.md).")
     p.add_argument("--target", required=True, help=TARGET_HELP)
     p.add_argument("--units", choices=tuple(UNITS), help="units of a mesh file target")
-    p.add_argument("--fingertip", default="flat", help="DATASET.h5:INDEX or a fingertip family (default flat)")
+    p.add_argument("--fingertip", default="flat", help="DATASET.h5:INDEX, a fingertip family (default flat), or a "
+                   "fingertip mesh in mm in the fingertip frame, e.g. the design.stl of `grammargrasp design`")
     p.add_argument("--pose", required=True, help="TCP pose in the target frame: x,y,z,qw,qx,qy,qz (m)")
     p.add_argument("--environment", help="rh=50,t=20,irr=0,g=9.81 (default: the dataset sample's, else these)")
     p.add_argument("--render", metavar="OUT.png|OUT.gif", help="a picture of the grasp or an animation")

@@ -137,11 +137,19 @@ def load_fingertip(path: str | Path, index: int) -> Fingertip:
                                   f["designs/perturbation"][index], float(f["designs/friction"][index]))
 
 
-def resolve_fingertip(spec: str) -> Fingertip:
-    """A fingertip from ``DATASET.h5:INDEX`` or a registry name such as ``flat`` (DESIGN.md CLI rules)."""
+def resolve_fingertip(spec: str):
+    """A fingertip from ``DATASET.h5:INDEX``, a registry name such as ``flat`` (DESIGN.md CLI rules), or a
+    mesh file (``.stl``, ``.obj``, ``.ply``; millimetres, fingertip frame, as ``design`` writes it)."""
+    from ..io import MESH_SUFFIXES
+
     if spec in FAMILIES:
         return default_fingertip(spec)
+    if spec.lower().endswith(MESH_SUFFIXES):
+        from .imported import load_mesh_fingertip
+
+        return load_mesh_fingertip(spec)
     path, sep, index = spec.rpartition(":")
     if sep and index.isdigit():
         return load_fingertip(path, int(index))
-    raise InputError(f"fingertip {spec!r} is neither DATASET.h5:INDEX nor a family ({', '.join(FAMILIES)})")
+    raise InputError(f"fingertip {spec!r} is neither DATASET.h5:INDEX, a family ({', '.join(FAMILIES)}) nor a "
+                     "mesh file (.stl, .obj, .ply in mm)")
