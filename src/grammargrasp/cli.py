@@ -25,6 +25,8 @@ COMMAND_MODULES = [
     "train",
     "evaluate",
     "explore",
+    "design",
+    "design_compare",
     "adapt",
     "reproduce",
     "sweep",

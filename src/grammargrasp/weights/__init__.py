@@ -3,7 +3,10 @@
 - ``ae3.safetensors``, the default: grasp-aware (AE2's pose path and AE3 trained on the grasp dataset,
   with the grasp-quality head; ``grammargrasp train ae3 --grasps``, docs/grasps.md);
 - ``ae3-random.safetensors``, name ``random-pairing``: AE3 on random (target, fingertip, random pose)
-  pairs, the paper's pairing, kept for the ablation.
+  pairs, the paper's pairing, kept for the ablation;
+- ``ae3-masked.safetensors``, name ``masked``: the grasp-aware recipe plus a learned mask token over
+  the fingertip slots (``train ae3 --grasps ... --mask``), which ``grammargrasp design`` needs to
+  propose a fingertip for a part (docs/design.md).
 
 Commands take ``--weights NAME`` for either, or a path to any AE3 checkpoint.
 """
@@ -16,7 +19,8 @@ from ..errors import InputError
 
 WEIGHTS_DIR = Path(__file__).resolve().parent
 SHIPPED = WEIGHTS_DIR / "ae3.safetensors"
-NAMED = {"grasp-aware": SHIPPED, "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors"}
+NAMED = {"grasp-aware": SHIPPED, "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors",
+         "masked": WEIGHTS_DIR / "ae3-masked.safetensors"}
 """Shipped checkpoints by name (``--weights NAME``)."""
 
 

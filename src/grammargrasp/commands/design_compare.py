@@ -1,0 +1,62 @@
+"""``grammargrasp design-compare``: designed fingertips against the 8 families and a random dataset design."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .argtypes import positive_int
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "design-compare", help="compare designed fingertips with the best family and a random design, by class",
+        description="For each part of a split (one sample per part, classes in turn): `design`, each of the 8 "
+                    "families with its own explored pose, and a random dataset design of the same split, all on the "
+                    "same robust objective, budget and explorer. Writes records.jsonl (resumable: rerun the same "
+                    "command), timings.jsonl, summary.json and compare.md with 95 % bootstrap intervals over parts. "
+                    "See docs/design.md.")
+    p.add_argument("--targets", help="target dataset (the weights' own, so the split holds unseen parts)")
+    p.add_argument("--fingertips", help="fingertip dataset (random designs come from its designs of the split)")
+    p.add_argument("--weights", default="masked", help="masked AE3 checkpoint (default: the shipped `masked`)")
+    p.add_argument("--split", default="test", choices=("train", "val", "test"),
+                   help="the weights' split whose parts are compared (default test; tune on val only)")
+    p.add_argument("--parts", type=positive_int, help="only the first N parts of the stratified order (default all)")
+    p.add_argument("--budget", type=positive_int, default=40,
+                   help="candidates per search (the design, each family, the random design; default 40)")
+    p.add_argument("--explorer", choices=("power", "cmaes"), default="power", help="explorer (default power)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the searches and of the random designs (default 0)")
+    p.add_argument("--workers", type=positive_int, default=2, help="parts in parallel processes (default 2)")
+    p.add_argument("--report", nargs="+", type=Path, metavar="RECORDS.jsonl",
+                   help="only rebuild summary.json and compare.md from these records (no search)")
+    p.add_argument("--out", type=Path, default=Path("runs/design-compare"), help="output folder")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    from ..design.compare import CompareConfig, read_records, report, run_compare
+    from ..design.search import DesignConfig
+    from ..errors import InputError
+
+    if args.report:
+        records = [r for path in args.report for r in read_records(path)]
+        if not records:
+            raise InputError(f"no records in {', '.join(map(str, args.report))}: give the records.jsonl of a run")
+    else:
+        if not (args.targets and args.fingertips):
+            raise InputError("design-compare needs --targets and --fingertips (or --report RECORDS.jsonl)")
+        cfg = CompareConfig(args.targets, args.fingertips, args.weights, args.split, args.parts, args.seed,
+                            DesignConfig(budget=args.budget, explorer=args.explorer, seed=args.seed))
+        records = run_compare(cfg, args.out, args.workers)
+    args.out.mkdir(parents=True, exist_ok=True)
+    s = report(records, args.out)
+    a = s["groups"]["all"]
+    b = a["beats_best_family"]
+    f = a["force_saving_vs_best_family"]
+    print(f"{s['graspable_parts']} graspable part(s) ({s['skipped_parts']} skipped): the design beats the best family "
+          f"on {100 * b['value']:.0f} % [{100 * b['low']:.0f}, {100 * b['high']:.0f}] of them; worst least "
+          f"holding force {a['mean_force_design_N']:.2f} N against {a['mean_force_best_family_N']:.2f} N "
+          f"({100 * f['value']:+.0f} % saving [{100 * f['low']:+.0f}, {100 * f['high']:+.0f}])")
+    print(f"wrote {args.out / 'compare.md'}, {args.out / 'summary.json'}"
+          + ("" if args.report else f", {args.out / 'records.jsonl'}"))
+    return 0

@@ -1,0 +1,255 @@
+"""``grammargrasp design``: the masked AE3 proposes a fingertip for a part, the explorer refines it.
+
+1. **Start.** The learnt start of the part with the reference pad (:data:`START_FINGERTIP`, the
+   grasp head's best-scored grasp proposal on the exact mesh, no episode run) gives a pose p0. The
+   masked AE3 encodes the part and p0 with the fingertip slots F_G hidden behind its mask token:
+   ``z_C0 = E([z_T, MASK, F_p(p0)])``; ``z_C0`` is anchored so that it decodes to p0 (the latent
+   agent's pose anchor). Decoded, ``z_C0`` is AE3's proposal: a fingertip and p0.
+2. **Exploration.** The project's explorers (PoWER by default, CMA-ES) search a perturbation
+   ``delta`` of ``z_C0``, with the latent agent's spread (matched to the pose agent's in pose space).
+   Each candidate ``z_C0 + delta`` is decoded by AE3 then AE2 to fingertip voxels and a pose, so
+   both the fingertip slots and the pose slots of z_GT change.
+3. **Simulation.** The decoded voxels are fitted to the pad mount (:func:`.geometry.fit_to_mount`)
+   and become the pad's collision boxes, mirrored on both fingers: the path a dataset design takes
+   (``sim.hand.fingertip_from_voxels``). The candidate is scored by the robust objective
+   (:mod:`.objective`), one episode per condition.
+
+The first candidate is the proposal itself (``delta = 0``); the best candidate is the one of highest
+objective (the first of equals). Same seed, same candidates and outcomes, bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..environment import Environment
+from ..errors import InputError
+from ..fingertips import DEFAULT_FRICTION, Fingertip, default_fingertip
+from ..io import TargetSample
+from ..sim import SimTarget
+from ..sim.hand import FingertipGeometry, fingertip_from_voxels
+from .geometry import fit_to_mount
+from .objective import CONDITIONS, RobustObjective, RobustScore
+
+START_FINGERTIP = "flat"
+"""The reference pad whose learnt start gives the pose the masked AE3 proposes a fingertip for."""
+PAD_FRICTION = DEFAULT_FRICTION
+"""Friction coefficient of a printed pad (the fingertip dataset's default material, 0.8). The comparison
+gives the families and the random dataset design the same value: it compares shapes."""
+
+
+@dataclass(frozen=True)
+class DesignConfig:
+    """Settings of one design search."""
+
+    budget: int = 40
+    """Candidates to simulate, the proposal included; each costs one episode per condition."""
+    explorer: str = "power"
+    """Explorer over the perturbation of z_C: power (episodic PoWER) or cmaes."""
+    seed: int = 0
+    """Seed of the explorer's draws."""
+    conditions: tuple[str, ...] = tuple(CONDITIONS)
+    """The robust objective's conditions (names of ``objective.CONDITIONS``)."""
+    pad_friction: float = PAD_FRICTION
+    """Friction coefficient of the pad material at the reference environment."""
+
+    def __post_init__(self) -> None:
+        if self.budget < 1:
+            raise InputError(f"--budget must be >= 1 candidate, got {self.budget}")
+        if self.explorer not in ("power", "power_paper", "cmaes"):
+            raise InputError(f"unknown explorer {self.explorer!r}: choose power or cmaes")
+        if not 0 < self.pad_friction <= 5:
+            raise InputError(f"pad friction must be in (0, 5], got {self.pad_friction}")
+
+
+@dataclass
+class Candidate:
+    """One simulated candidate."""
+
+    index: int
+    pose: np.ndarray
+    occupancy: np.ndarray | None
+    score: RobustScore
+
+
+@dataclass
+class SearchResult:
+    """What a search found; ``best`` is the candidate of highest objective (the first of equals)."""
+
+    best: Candidate
+    first: Candidate
+    """The first candidate: the proposal (design) or the start pose (a fixed pad)."""
+    candidates: int
+    episodes: int
+    wall_time_s: float
+    start_pose: np.ndarray
+    objectives: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        """Flat JSON-ready figures."""
+        b, f = self.best.score, self.first.score
+        return {"objective": b.objective, "success_rate": b.success_rate, "holding_force_N": b.holding_force_N,
+                "force_score": b.force_score, "best_candidate": self.best.index,
+                "best_pose": [float(v) for v in self.best.pose], "conditions": b.conditions,
+                "first_objective": f.objective, "first_success_rate": f.success_rate,
+                "first_holding_force_N": f.holding_force_N, "candidates": self.candidates,
+                "episodes": self.episodes, "wall_time_s": self.wall_time_s,
+                "start_pose": [float(v) for v in self.start_pose]}
+
+
+NO_PAD = RobustScore(0.0, 0.0, float("nan"), 0.0, {"all": {"success": False, "failure_reason": "no_pad"}})
+"""The score of a candidate whose decoded fingertip has no cell on the mount (nothing simulated)."""
+
+
+def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None, np.ndarray, np.ndarray | None]]],
+            objective: RobustObjective, mean: np.ndarray, std: np.ndarray, config: DesignConfig,
+            log_path: str | Path | None, progress: bool, desc: str) -> tuple[Candidate, Candidate, int, list[float]]:
+    """The loop: the mean first, then the explorer's batches; -> (best, first, candidates, objectives)."""
+    from tqdm import tqdm
+
+    from ..explore.loop import EXPLORERS
+    from ..output import write_text
+
+    explorer = EXPLORERS[config.explorer](mean, std)
+    rng = np.random.default_rng(np.random.SeedSequence(config.seed))
+    best = first = None
+    objectives: list[float] = []
+    lines: list[str] = []
+    bar = tqdm(total=config.budget, desc=desc, unit="cand", disable=not progress, leave=False)
+    batch = 0
+    while len(objectives) < config.budget:
+        params = mean[None] if batch == 0 else explorer.ask(rng)
+        params = params[: config.budget - len(objectives)]
+        scores = []
+        for pad, pose, occ in propose(params):
+            s = NO_PAD if pad is None else objective.score(pad, pose)
+            c = Candidate(len(objectives), pose, occ, s)
+            objectives.append(s.objective)
+            scores.append(s.objective)
+            if best is None or s.objective > best.score.objective:
+                best = c
+            first = first or c
+            lines.append(json.dumps({"candidate": c.index, "batch": batch, "pose": [float(v) for v in pose],
+                                     "pad_cells": None if occ is None else int(occ.sum()), **s.to_dict()}))
+            bar.update(1)
+        if batch > 0 and len(params) == explorer.batch_size:
+            explorer.tell(params, np.array(scores))
+        batch += 1
+    bar.close()
+    if log_path is not None:
+        write_text(log_path, "\n".join(lines) + "\n")
+    assert best is not None and first is not None
+    return best, first, len(objectives), objectives
+
+
+def _pads(friction: float) -> Callable[[np.ndarray], FingertipGeometry | None]:
+    """Decoded probabilities -> the fitted pad's geometry, one object per distinct occupancy (so that
+    the objective's compiled scenes are reused when a design repeats)."""
+    cache: dict[bytes, FingertipGeometry | None] = {}
+
+    def pad(occ: np.ndarray) -> FingertipGeometry | None:
+        key = np.packbits(occ).tobytes()
+        if key not in cache:
+            cache[key] = fingertip_from_voxels(occ, friction, "designed") if occ.any() else None
+        return cache[key]
+
+    return pad
+
+
+def design_start(grammarizer, sample: TargetSample, environment: Environment) -> tuple[np.ndarray, np.ndarray]:
+    """(z_C0 anchored, p0): step 1 of the module docstring."""
+    from ..experiments import learnt_start, pose_anchor
+    from ..sim import GraspEvaluator
+
+    if not getattr(grammarizer, "masked", False):
+        raise InputError("design needs the masked AE3 (a mask token over the fingertip slots): use --weights masked "
+                         "or train one with `grammargrasp train ae3 --grasps ... --mask`")
+    _check_grid(grammarizer, sample)
+    ref = default_fingertip(START_FINGERTIP)
+    with GraspEvaluator(SimTarget.from_sample(sample), ref, environment, backend="serial") as ev:
+        p0 = learnt_start(grammarizer, sample, ref, environment.vector, ev.starts_in_collision)[0]
+    z0 = grammarizer.encode_without_fingertip(sample.voxels[None].astype(np.uint8), sample.physical[None],
+                                              environment.vector[None], p0[None])[0]
+    return pose_anchor(grammarizer, np.asarray(z0, dtype=np.float64), p0), p0
+
+
+def _check_grid(grammarizer, sample: TargetSample) -> None:
+    n_t = grammarizer.ae1.config.grid_n
+    if sample.voxels.shape[0] != n_t:
+        raise InputError(f"the weights are for a {n_t}^3 target grid, the part is voxelized at "
+                         f"{sample.voxels.shape[0]}^3: import it with --grid {n_t}")
+
+
+def design_part(sample: TargetSample, grammarizer, environment: Environment | None = None,
+                config: DesignConfig = DesignConfig(), log_path: str | Path | None = None,
+                progress: bool = True) -> SearchResult:
+    """Design a fingertip for ``sample`` (module docstring); every candidate simulated on the true part."""
+    from ..experiments import check_graspable, matched_latent_std
+    from ..explore import finalize_poses
+    from ..explore.spaces import PoseSpaceConfig
+
+    t0 = time.perf_counter()
+    check_graspable(sample)
+    env = environment or Environment.from_vector(sample.environment)
+    z0, p0 = design_start(grammarizer, sample, env)
+    std = matched_latent_std(grammarizer.decode_pose, z0)
+    objective = RobustObjective(SimTarget.from_sample(sample), env, config.conditions, max_pads=8)
+    pad_of = _pads(config.pad_friction)
+    workspace = PoseSpaceConfig().workspace
+
+    def propose(delta: np.ndarray):
+        prob, poses = grammarizer.decode_fingertip(z0[None] + delta)
+        poses = finalize_poses(np.asarray(poses, dtype=np.float64), workspace)
+        out = []
+        for pr, pose in zip(prob, poses, strict=True):
+            occ = fit_to_mount(pr)
+            out.append((pad_of(occ), pose, occ))
+        return out
+
+    best, first, n, objs = _search(propose, objective, np.zeros(len(z0)), np.full(len(z0), std), config, log_path,
+                                   progress, "design")
+    return SearchResult(best, first, n, objective.episodes, time.perf_counter() - t0, p0, objs)
+
+
+def explore_pad(sample: TargetSample, tip: Fingertip, grammarizer, environment: Environment | None = None,
+                config: DesignConfig = DesignConfig(), log_path: str | Path | None = None,
+                progress: bool = True, label: str = "pad") -> SearchResult:
+    """The baseline of the comparison: a fixed pad (``tip``, at ``config.pad_friction``), its pose explored
+    with the same explorer, budget and robust objective, from the learnt start of that pad, relative to
+    it (the pose agent's spread)."""
+    from dataclasses import replace
+
+    from ..experiments import check_graspable, learnt_start
+    from ..explore.spaces import ReanchoredPoseSpace
+    from ..sim import GraspEvaluator
+    from ..sim.hand import fingertip_geometry
+
+    t0 = time.perf_counter()
+    check_graspable(sample)
+    _check_grid(grammarizer, sample)
+    env = environment or Environment.from_vector(sample.environment)
+    tip = replace(tip, friction=config.pad_friction)
+    target = SimTarget.from_sample(sample)
+    with GraspEvaluator(target, tip, env, backend="serial") as ev:
+        p0 = learnt_start(grammarizer, sample, tip, env.vector, ev.starts_in_collision)[0]
+    space = ReanchoredPoseSpace(p0)
+    pad = fingertip_geometry(tip)
+    occ = tip.voxels(16)
+    objective = RobustObjective(target, env, config.conditions)
+
+    def propose(params: np.ndarray):
+        return [(pad, pose, occ) for pose in space.to_poses(params).poses]
+
+    best, first, n, objs = _search(propose, objective, space.initial_mean(), space.initial_std(), config, log_path,
+                                   progress, label)
+    return SearchResult(best, first, n, objective.episodes, time.perf_counter() - t0, p0, objs)
+
+
+def config_dict(config: DesignConfig) -> dict:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config).items()}
