@@ -1,0 +1,258 @@
+"""Fingertip design (issue 12): the masked AE3, the robust objective, the printable STL and its reload."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from grammargrasp import checkpoint as ckpt
+from grammargrasp.design.geometry import MOUNT_HOLES, check_printable, fit_to_mount, printable_mesh
+from grammargrasp.design.objective import CONDITIONS, FORCE_WEIGHT, RobustObjective, robust_score
+from grammargrasp.design.search import DesignConfig, design_part, explore_pad
+from grammargrasp.environment import Environment
+from grammargrasp.errors import InputError
+from grammargrasp.fingertips import FAMILY_NAMES, MOUNT_Y, default_fingertip
+from grammargrasp.fingertips.design import FINGERTIP_EXTENT
+from grammargrasp.io import read_target
+from grammargrasp.models import FusionAE, FusionAEConfig
+from grammargrasp.sim import DEFAULT_CONFIG, SimTarget
+from grammargrasp.sim.hand import fingertip_geometry
+from grammargrasp.sim.outcome import make_outcome
+from grammargrasp.train.mask import MASK_SCHEDULE, check_schedule, draw_masks, slot_ranges
+from grammargrasp.voxels import cell_centres_1d
+
+TINY = dict(channels=(2, 4, 4), hidden=16, batch_size=8, threads=1)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    from grammargrasp.fingertips.data import FingertipDataConfig, generate_fingertips
+    from grammargrasp.grasps import GraspDataConfig, generate_grasps
+    from grammargrasp.targets import TargetConfig, generate_targets
+    from grammargrasp.train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
+
+    d = tmp_path_factory.mktemp("design")
+    t = generate_targets(d / "t.h5", TargetConfig(parts=24, samples=48, edge_range=(0.04, 0.055)), seed=2,
+                         progress=False)
+    f = generate_fingertips(d / "f.h5", FingertipDataConfig(count=8, poses_per_design=2), seed=2, progress=False)
+    r1 = train_ae1(AE1Config(data=str(t), out=str(d / "ae1"), epochs=1, latent=6, **TINY))
+    r2 = train_ae2(AE2Config(data=str(f), out=str(d / "ae2"), epochs=1, latent=8, pose_latent=3, **TINY))
+    g = generate_grasps(d / "g.h5", GraspDataConfig(targets=str(t), fingertips=str(f), pairs=30, candidates=8),
+                        seed=2, progress=False)
+    kw = dict(data=str(t), fingertips=str(f), ae1=str(r1.checkpoint), ae2=str(r2.checkpoint), grasps=str(g),
+              latent=5, hidden=(12,), batch_size=16, threads=1, pose_steps=50, bank=32, head_hidden=(8,))
+    masked = train_ae3(AE3Config(out=str(d / "ae3m"), epochs=2, mask_schedule=MASK_SCHEDULE, **kw))
+    plain = train_ae3(AE3Config(out=str(d / "ae3"), epochs=2, **kw))
+    return {"targets": t, "fingertips": f, "masked": masked, "plain": plain, "kw": kw, "dir": d}
+
+
+@pytest.fixture(scope="module")
+def designed(files):
+    """One small design search on a part, its files written (no render: the reload test runs the episode)."""
+    from grammargrasp.design.files import write_design
+
+    gz, _ = ckpt.load_grammarizer(files["masked"].checkpoint)
+    sample = read_target(files["targets"], 0)
+    env = Environment.from_vector(sample.environment)
+    cfg = DesignConfig(budget=3)
+    result = design_part(sample, gz, env, cfg, progress=False)
+    rec = write_design(files["dir"] / "out", sample, result, env, {"target": f"{files['targets']}:0"}, render=False)
+    return {"gz": gz, "sample": sample, "env": env, "result": result, "record": rec, "out": files["dir"] / "out"}
+
+
+# --- the masking schedule and the mask token ---------------------------------------------------------
+
+
+def test_masks_follow_the_schedule_and_the_seed():
+    m_t, k_g, m_g = 6, 5, 8
+    s = slot_ranges(m_t, k_g, m_g)
+    a = draw_masks(4000, m_t, k_g, m_g, MASK_SCHEDULE, torch.Generator().manual_seed(3))
+    b = draw_masks(4000, m_t, k_g, m_g, MASK_SCHEDULE, torch.Generator().manual_seed(3))
+    assert torch.equal(a, b)
+    fg, fp, zt = a[:, s["fingertip"]], a[:, s["pose"]], a[:, s["target"]]
+    assert fg.any(1).all()  # every masked copy hides some of F_G
+    whole = fg.all(1)
+    modes = {"fingertip": whole & ~fp.any(1) & ~zt.any(1), "fingertip_part": ~whole,
+             "fingertip_pose": whole & fp.all(1), "fingertip_target": whole & zt.all(1)}
+    shares = np.array([float(v.float().mean()) for v in modes.values()])
+    expect = np.array(MASK_SCHEDULE) + np.array([1, -1, 0, 0]) * MASK_SCHEDULE[1] * 0.5 ** k_g  # a part may be all
+    np.testing.assert_allclose(shares, expect, atol=0.03)
+    assert not (fp.any(1) & zt.any(1)).any()  # never both the pose and the target hidden
+    for bad in ((0.5, 0.5), (0.5, 0.2, 0.2, 0.2), (1.2, -0.2, 0, 0)):
+        with pytest.raises(ValueError, match="mask_schedule"):
+            check_schedule(bad)
+
+
+def test_mask_token_hides_the_masked_slots_and_the_unmasked_ae3_has_none():
+    cfg = FusionAEConfig(target_latent=6, fingertip_latent=8, latent=5, hidden=(12,), mask_token=True)
+    ae = FusionAE(cfg)
+    torch.nn.init.normal_(ae.mask, generator=torch.Generator().manual_seed(0))
+    z = torch.randn(3, 14, generator=torch.Generator().manual_seed(1))
+    mask = torch.zeros(1, 14, dtype=torch.bool)
+    mask[:, 6:11] = True
+    z2 = z.clone()
+    z2[:, 6:11] = 1e3  # the hidden values do not matter
+    assert torch.equal(ae.encode(z, mask), ae.encode(z2, mask))
+    assert not torch.equal(ae.encode(z), ae.encode(z2))
+    plain = FusionAE(FusionAEConfig(target_latent=6, fingertip_latent=8, latent=5, hidden=(12,)))
+    assert "mask" not in plain.state_dict()
+    with pytest.raises(ValueError, match="mask token"):
+        plain.encode(z, mask)
+
+
+def test_masked_training_has_its_token_and_metrics_and_the_plain_one_not(files):
+    gm, side_m = ckpt.load_grammarizer(files["masked"].checkpoint)
+    gp, side_p = ckpt.load_grammarizer(files["plain"].checkpoint)
+    assert gm.masked and not gp.masked
+    assert "ae3.mask" in gm.state_dict() and "ae3.mask" not in gp.state_dict()
+    assert not torch.equal(gm.ae3.mask, torch.zeros_like(gm.ae3.mask))  # learned
+    m = side_m["metrics"]
+    assert m["masked_fingertip_mse"] > 0 and m["masked_fingertip_pose_mse"] > 0
+    assert not any(k.startswith("masked") for k in side_p["metrics"])
+    assert side_m["training"]["mask_schedule"] == list(MASK_SCHEDULE) and side_p["training"]["mask_schedule"] is None
+
+
+def test_masked_training_resumes_bit_identically(files, tmp_path):
+    from safetensors.torch import load_file
+
+    from grammargrasp.train import AE3Config, train_ae3
+
+    kw = {**files["kw"], "pose_steps": 20, "bank": 16, "mask_schedule": MASK_SCHEDULE}
+    full = train_ae3(AE3Config(out=str(tmp_path / "a"), epochs=2, **kw))
+    train_ae3(AE3Config(out=str(tmp_path / "b"), epochs=1, **kw))
+    resumed = train_ae3(AE3Config(out=str(tmp_path / "b"), epochs=2, **kw), resume=True)
+    a, b = load_file(full.checkpoint), load_file(resumed.checkpoint)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+# --- the pad geometry and the STL ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_dataset_designs_fit_the_mount_unchanged_and_mesh_watertight(family):
+    occ = default_fingertip(family).voxels(16)
+    fitted = fit_to_mount(occ)
+    assert np.array_equal(fitted, occ)
+    mesh, check, holes = printable_mesh(fitted)
+    assert check.ok and check.watertight and check.mount_face_flat and check.voxels_match
+    assert holes == list(MOUNT_HOLES)
+    assert mesh.vertices[:, 1].max() == pytest.approx(MOUNT_Y, abs=1e-12)
+
+
+def test_fitting_repairs_a_noisy_decoded_grid():
+    rng = np.random.default_rng(4)
+    prob = default_fingertip("dome").voxels(16).astype(float) * 0.9
+    prob += rng.uniform(0, 0.45, prob.shape)  # below the threshold: stays empty
+    prob[0, 0, 0] = prob[2, 13, 2] = prob[8, 14, 8] = 0.99  # a floating cell, cells behind the mount plane
+    prob[8, 6:8, 8] = 0.2  # a hole inside the pad
+    prob[5, 4, 5] = 0.99  # an overhang: a column's front cell ahead of a gap
+    occ = fit_to_mount(prob)
+    c = cell_centres_1d(FINGERTIP_EXTENT, 16)
+    assert not occ[:, c > MOUNT_Y, :].any() and not occ[0, 0, 0]
+    filled = occ.any(axis=1)
+    first = np.argmax(occ, axis=1)
+    j_mount = int(np.searchsorted(c, MOUNT_Y)) - 1
+    for i, k in zip(*np.nonzero(filled), strict=True):  # every column solid from its front cell to the mount
+        assert occ[i, first[i, k] : j_mount + 1, k].all()
+    assert check_printable(printable_mesh(occ)[0], occ).ok
+    assert not fit_to_mount(np.zeros((16, 16, 16))).any()
+    with pytest.raises(InputError, match="empty"):
+        printable_mesh(np.zeros((16, 16, 16), dtype=bool))
+
+
+# --- the robust objective --------------------------------------------------------------------------------
+
+
+def _outcome(success: bool, force: float | None):
+    return make_outcome(DEFAULT_CONFIG, success=success, lifted_height_m=0.1 if success else 0.0, slip_mm=0.0,
+                        rotation_deg=0.0, least_holding_force_N=force, peak_penetration_mm=0.0,
+                        failure_reason="" if success else "missed", unstable=False, n_steps=1, wall_time_s=0.0)
+
+
+def test_one_more_condition_held_outweighs_any_force_saving():
+    names = list(CONDITIONS)
+    all_held_weak = robust_score({n: _outcome(True, 60.0) for n in names})
+    three_held_strong = robust_score({n: _outcome(i > 0, 0.2) for i, n in enumerate(names)})
+    assert all_held_weak.objective > three_held_strong.objective
+    assert three_held_strong.holding_force_N == DEFAULT_CONFIG.grip_force  # a failed condition: the grip force
+    best = robust_score({n: _outcome(True, DEFAULT_CONFIG.force_floor) for n in names})
+    assert best.objective == pytest.approx(1 + FORCE_WEIGHT) and best.holding_force_N == DEFAULT_CONFIG.force_floor
+    assert FORCE_WEIGHT < 1 / len(CONDITIONS)
+
+
+def test_conditions_change_what_they_name(files):
+    sample = read_target(files["targets"], 0)
+    env = Environment.from_vector(sample.environment)
+    pad = fingertip_geometry(default_fingertip("flat"))
+    scenes = RobustObjective(SimTarget.from_sample(sample), env).scenes(pad)
+    nom = scenes["nominal"]
+    assert scenes["mass_+50%"].mass_properties.mass == pytest.approx(1.5 * nom.mass_properties.mass, rel=1e-12)
+    assert scenes["pad_friction_-30%"].tip.friction == pytest.approx(0.7 * nom.tip.friction)
+    assert scenes["humidity_90%"].environment.relative_humidity == 90.0
+    assert scenes["humidity_90%"].pad_friction != nom.pad_friction
+    assert nom.environment == env
+
+
+# --- design, its files and the reload ---------------------------------------------------------------------
+
+
+def test_design_needs_the_masked_ae3(files):
+    gz, _ = ckpt.load_grammarizer(files["plain"].checkpoint)
+    with pytest.raises(InputError, match="masked"):
+        design_part(read_target(files["targets"], 0), gz, config=DesignConfig(budget=1), progress=False)
+
+
+def test_design_is_deterministic_and_starts_from_the_proposal(files, designed):
+    r = designed["result"]
+    again = design_part(designed["sample"], designed["gz"], designed["env"], DesignConfig(budget=3), progress=False)
+    assert again.objectives == r.objectives and np.array_equal(again.best.pose, r.best.pose)
+    assert np.array_equal(again.best.occupancy, r.best.occupancy)
+    assert r.first.index == 0 and r.candidates == 3 and r.episodes == 3 * len(CONDITIONS)
+    assert r.best.score.objective == max(r.objectives)
+
+
+def test_written_stl_is_watertight_and_reloads_to_the_same_outcome(designed):
+    import trimesh
+
+    from grammargrasp.commands.grasp import grasp
+
+    rec, out = designed["record"], designed["out"]
+    mesh = trimesh.load(out / "design.stl", force="mesh")
+    assert mesh.is_watertight and mesh.volume > 0
+    assert mesh.bounds[1][1] == pytest.approx(MOUNT_Y * 1000, abs=1e-3)  # millimetres, mount plane at +10 mm
+    assert all(rec["print_check"][k] for k in ("watertight", "mount_face_flat", "voxels_match"))
+    saved = json.loads((out / "design.json").read_text())
+    assert saved["objective"] == rec["objective"] and saved["stl_units"] == "mm"
+    pose = ",".join(repr(float(v)) for v in designed["result"].best.pose)
+    assert pose in rec["reload"]
+    again = grasp(f"{designed['sample'].source}", str(out / "design.stl"), pose)
+    nominal = designed["result"].best.score.conditions["nominal"]
+    assert again["success"] == nominal["success"]
+    assert again["least_holding_force_N"] == nominal["least_holding_force_N"]
+    assert again["quality"] == nominal["quality"]
+
+
+def test_mesh_fingertips_load_in_mm_and_outside_the_frame_are_refused(tmp_path):
+    from grammargrasp.fingertips import resolve_fingertip
+    from grammargrasp.io import write_mesh
+    from grammargrasp.sim import box_mesh
+
+    def box_at(y_mm: float, name: str):  # a 20 x 10 x 20 mm block centred at y_mm, written in millimetres
+        m = np.diag([1e3, 1e3, 1e3, 1.0])
+        m[1, 3] = y_mm
+        write_mesh(tmp_path / name, box_mesh((0.02, 0.01, 0.02)).transformed(m))
+        return str(tmp_path / name)
+
+    tip = resolve_fingertip(box_at(5.0, "pad.stl"))  # y from 0 to 10 mm: a flat pad on the mount
+    assert tip.voxels(16).sum() == 8 * 4 * 8 and tip.mesh.bounds[1][1] == pytest.approx(MOUNT_Y)
+    with pytest.raises(InputError, match="mount plane"):
+        resolve_fingertip(box_at(12.0, "behind.stl"))
+
+
+def test_fixed_pad_baseline_uses_the_same_objective(files):
+    gz, _ = ckpt.load_grammarizer(files["masked"].checkpoint)
+    sample = read_target(files["targets"], 0)
+    r = explore_pad(sample, default_fingertip("v_groove"), gz, config=DesignConfig(budget=2), progress=False)
+    assert r.candidates == 2 and r.episodes == 2 * len(CONDITIONS)
+    assert np.array_equal(r.first.pose, r.start_pose)
