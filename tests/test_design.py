@@ -256,3 +256,43 @@ def test_fixed_pad_baseline_uses_the_same_objective(files):
     r = explore_pad(sample, default_fingertip("v_groove"), gz, config=DesignConfig(budget=2), progress=False)
     assert r.candidates == 2 and r.episodes == 2 * len(CONDITIONS)
     assert np.array_equal(r.first.pose, r.start_pose)
+
+
+@pytest.mark.slow
+def test_design_cli_writes_files_that_grasp_reloads_and_compare_resumes(files, tmp_path):
+    from conftest import run_cli
+
+    w = str(files["masked"].checkpoint)
+    target = f"{files['targets']}:1"
+    proc = run_cli("design", "--target", target, "--budget", "2", "--weights", w, "--out", str(tmp_path / "d"))
+    assert proc.returncode == 0, proc.stderr
+    assert "best design" in proc.stdout and "grasp with it" in proc.stdout
+    for name in ("design.stl", "design.json", "design.png", "grasp.png", "candidates.jsonl"):
+        assert (tmp_path / "d" / name).is_file(), name
+    rec = json.loads((tmp_path / "d" / "design.json").read_text())
+    assert rec["reloaded_success"] == rec["conditions"]["nominal"]["success"]
+    pose = rec["reload"].split("--pose ")[1].split()[0]
+    again = run_cli("grasp", "--target", target, "--fingertip", str(tmp_path / "d" / "design.stl"), "--pose", pose,
+                    "--json", str(tmp_path / "g.json"))
+    assert again.returncode == 0, again.stderr
+    g = json.loads((tmp_path / "g.json").read_text())
+    assert g["success"] == rec["conditions"]["nominal"]["success"]
+    assert g["least_holding_force_N"] == rec["conditions"]["nominal"]["least_holding_force_N"]
+
+    bad = run_cli("design", "--target", target, "--weights", str(files["plain"].checkpoint),
+                  "--out", str(tmp_path / "x"))
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "masked" in bad.stderr
+
+    args = ("design-compare", "--targets", str(files["targets"]), "--fingertips", str(files["fingertips"]),
+            "--weights", w, "--split", "val", "--parts", "1", "--budget", "1", "--workers", "1",
+            "--out", str(tmp_path / "c"))
+    first = run_cli(*args)
+    assert first.returncode == 0, first.stderr
+    records = (tmp_path / "c" / "records.jsonl").read_text()
+    assert len(records.splitlines()) == 1 and (tmp_path / "c" / "compare.md").is_file()
+    r = json.loads(records)
+    assert set(r["families"]) == set(FAMILY_NAMES) and r["best_family"] in FAMILY_NAMES
+    again = run_cli(*args)  # resumed: nothing left to run, the same records
+    assert again.returncode == 0 and (tmp_path / "c" / "records.jsonl").read_text() == records
+    other = run_cli(*args[:-2], "--seed", "1", "--out", str(tmp_path / "c"))
+    assert other.returncode == 2 and "other settings" in other.stderr

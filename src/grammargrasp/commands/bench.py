@@ -1,4 +1,4 @@
-"""grammargrasp bench data|sim|physics|train|explore|experiments|penalty: benchmarks that write JSON.
+"""grammargrasp bench data|sim|physics|train|explore|experiments|penalty|design: benchmarks that write JSON.
 
 Benchmarks measure; tests never time anything. Each benchmark prints a short table and writes its
 figures with flat, unit-named keys to ``--out``.
@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..output import write_json
 
-BENCHES = ("sim", "train", "explore", "physics", "penalty", "experiments")
+BENCHES = ("sim", "train", "explore", "physics", "penalty", "experiments", "design")
 """The benchmarks besides ``data``, each ``commands/bench_NAME.py`` with ``register_bench``."""
 
 

@@ -54,9 +54,9 @@ def _main(args: argparse.Namespace) -> int:
     b = a["beats_best_family"]
     f = a["force_saving_vs_best_family"]
     print(f"{s['graspable_parts']} graspable part(s) ({s['skipped_parts']} skipped): the design beats the best family "
-          f"on {100 * b['value']:.0f} % [{100 * b['low']:.0f}, {100 * b['high']:.0f}] of them; worst least "
+          f"on {100 * b['value']:.0f} % [{100 * b['ci95_low']:.0f}, {100 * b['ci95_high']:.0f}] of them; worst least "
           f"holding force {a['mean_force_design_N']:.2f} N against {a['mean_force_best_family_N']:.2f} N "
-          f"({100 * f['value']:+.0f} % saving [{100 * f['low']:+.0f}, {100 * f['high']:+.0f}])")
+          f"({100 * f['value']:+.0f} % saving [{100 * f['ci95_low']:+.0f}, {100 * f['ci95_high']:+.0f}])")
     print(f"wrote {args.out / 'compare.md'}, {args.out / 'summary.json'}"
           + ("" if args.report else f", {args.out / 'records.jsonl'}"))
     return 0

@@ -193,10 +193,10 @@ def read_records(path: str | Path) -> list[dict]:
 
 def _share(x: np.ndarray, rng: np.random.Generator, n_boot: int = 2000) -> dict:
     if len(x) == 0:
-        return {"value": float("nan"), "low": float("nan"), "high": float("nan"), "parts": 0}
+        return {"value": float("nan"), "ci95_low": float("nan"), "ci95_high": float("nan"), "parts": 0}
     idx = rng.integers(0, len(x), size=(n_boot, len(x)))
     lo, hi = np.quantile(x[idx].mean(1), [0.025, 0.975])
-    return {"value": float(x.mean()), "low": float(lo), "high": float(hi), "parts": int(len(x))}
+    return {"value": float(x.mean()), "ci95_low": float(lo), "ci95_high": float(hi), "parts": int(len(x))}
 
 
 def _mean(values: list[float]) -> float:
@@ -222,7 +222,8 @@ def summarize(records: list[dict], seed: int = 0, n_boot: int = 2000) -> dict:
             row[f"beats_{base}"] = _share((d > b).astype(float), rng, n_boot)
             row[f"ties_{base}"] = float(np.mean(d == b)) if len(rs) else float("nan")
             pairs = {str(r["sample"]): [(get(r)["holding_force_N"], r["design"]["holding_force_N"])] for r in rs}
-            row[f"force_saving_vs_{base}"] = cluster_bootstrap_ratio(pairs, rng, n_boot).to_dict()
+            iv = cluster_bootstrap_ratio(pairs, rng, n_boot).to_dict()
+            row[f"force_saving_vs_{base}"] = {**iv, "parts": iv.pop("pairs")}
             row[f"mean_force_{base}_N"] = _mean([get(r)["holding_force_N"] for r in rs])
         row["mean_force_design_N"] = _mean([r["design"]["holding_force_N"] for r in rs])
         row["mean_objective_design"] = _mean([r["design"]["objective"] for r in rs])
@@ -235,7 +236,7 @@ def _iv(d: dict, pct: bool = True) -> str:
     f = (lambda v: f"{100 * v:.1f} %") if pct else (lambda v: f"{v:.3f}")
     if not np.isfinite(d["value"]):
         return "-"
-    return f"{f(d['value'])} [{f(d['low'])}, {f(d['high'])}]"
+    return f"{f(d['value'])} [{f(d['ci95_low'])}, {f(d['ci95_high'])}]"
 
 
 def report_markdown(summary: dict) -> str:

@@ -79,7 +79,7 @@ def write_design(out: str | Path, sample: TargetSample, result: SearchResult, en
     stl = out / "design.stl"
     write_bytes(stl, stl_bytes(mesh))
     summary = {k.replace("first_", "proposal_"): v for k, v in result.summary().items()}  # the first is AE3's
-    pose = ",".join(f"{v:.6f}" for v in best.pose)
+    pose = ",".join(repr(float(v)) for v in best.pose)  # exact: the reload gives the same outcome
     record = {
         "target": sample.source, **summary,
         "environment": environment.to_dict(), "settings": settings, "stl": stl.name,

@@ -32,7 +32,7 @@ from ..environment import Environment
 from ..errors import InputError
 from ..fingertips import DEFAULT_FRICTION, Fingertip, default_fingertip
 from ..io import TargetSample
-from ..sim import SimTarget
+from ..sim import DEFAULT_CONFIG, SimTarget
 from ..sim.hand import FingertipGeometry, fingertip_from_voxels
 from .geometry import fit_to_mount
 from .objective import CONDITIONS, RobustObjective, RobustScore
@@ -103,7 +103,7 @@ class SearchResult:
                 "start_pose": [float(v) for v in self.start_pose]}
 
 
-NO_PAD = RobustScore(0.0, 0.0, float("nan"), 0.0, {"all": {"success": False, "failure_reason": "no_pad"}})
+NO_PAD = RobustScore(0.0, 0.0, DEFAULT_CONFIG.grip_force, 0.0, {"all": {"success": False, "failure_reason": "no_pad"}})
 """The score of a candidate whose decoded fingertip has no cell on the mount (nothing simulated)."""
 
 
