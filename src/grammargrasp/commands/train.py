@@ -39,6 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--mask-schedule", metavar="P1,P2,P3,P4",
                    help="probabilities of the masking modes fingertip, fingertip_part, fingertip_pose, "
                    "fingertip_target (implies --mask; default 0.5,0.2,0.2,0.1)")
+    p.add_argument("--mask-weight", type=float, default=0.5,
+                   help="weight of the masked copies' terms in the training loss (--mask; default 0.5)")
     p.add_argument("--epochs", type=int, default=50, help="maximum epochs (default 50)")
     p.add_argument("--batch-size", type=positive_int, default=256, help="samples or pairs per step (default 256)")
     p.add_argument("--latent", type=positive_int, help="latent size m_T / m_G / m_C (default 32 / 48 / 32)")
@@ -87,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
             ae1, ae2 = (str(resolve(a)) if a in NAMED else a for a in (args.ae1, args.ae2))
             cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=ae1, ae2=ae2,
                                 grasps=args.grasps or "", head_weight=args.head_weight,
-                                mask_schedule=_schedule(args), **common), train_ae3
+                                mask_schedule=_schedule(args), mask_weight=args.mask_weight, **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
     res = fn(cfg, resume=args.resume)

@@ -125,8 +125,9 @@ class AE3Config(TrainConfig):
     """The masked AE3 (grasp-aware only; docs/design.md): probabilities of the masking modes of
     ``train.mask.MASK_MODES`` for the masked copy of every successful triple (``--mask`` takes
     ``train.mask.MASK_SCHEDULE``). None: no mask token, no masked copies (the unmasked AE3)."""
-    mask_weight: float = 1.0
-    """Weight of the masked copies' reconstruction and pose terms beside the unmasked ones."""
+    mask_weight: float = 0.5
+    """Weight of the masked copies' reconstruction and pose terms beside the unmasked ones, in the training
+    loss only: the validation loss (early stopping, the best epoch) is the unmasked AE3's."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

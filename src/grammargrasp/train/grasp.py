@@ -247,7 +247,9 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
                                   tuple(cfg.mask_schedule), gen).to(dev)
                 masked = _recon_terms(ae3, ae2, ae3.encode(zgt[pos], mask), zgt[pos], true_pose, cfg.latent_noise,
                                       gen, k_g)
-                total = total + cfg.mask_weight * sum(_weigh(cfg, masked).values())
+                if ae3.training:  # validation (eval mode) scores the unmasked loss only: early stopping and
+                    total = total + cfg.mask_weight * sum(_weigh(cfg, masked).values())  # the best epoch follow
+                    # the recipe's own criterion; the masked terms are still logged (val_masked_*)
                 parts |= {f"masked_{k}": v for k, v in masked.items()}
         else:
             zero = z_c.sum() * 0.0
