@@ -41,7 +41,7 @@ def bench_design(targets: str, fingertips: str, weights: str = "masked", split: 
 
     torch.set_num_threads(1)
     gz, _ = shipped.load(weights)
-    order, _ = part_order(targets, fingertips, read_sidecar(shipped.resolve(weights)).get("training", {}), split)
+    order, _ = part_order(targets, fingertips, read_sidecar(shipped.resolve(weights), "ae3").get("training", {}), split)
     cfg = DesignConfig()
     times, episodes, samples = [], 0, []
     for index in order:

@@ -141,7 +141,7 @@ def run_compare(cfg: CompareConfig, out: str | Path, workers: int = 1, progress:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    side = read_sidecar(weights.resolve(cfg.weights))
+    side = read_sidecar(weights.resolve(cfg.weights), "ae3")
     order, designs = part_order(cfg.targets, cfg.fingertips, side.get("training", {}), cfg.split)
     order = order[: cfg.parts] if cfg.parts else order
     if not order:
