@@ -39,6 +39,8 @@ BAD_INPUT = {
     "evaluate": (["evaluate", "ae1", "--checkpoint", "nosuch", "--data", "nosuch.h5"], "sidecar not found"),
     "explore": (["explore", "--target", "nosuch.stl", "--units", "mm", "--space", "pose", "--out", "e"],
                 "nosuch.stl does not exist"),
+    "design": (["design", "--target", "nosuch.stl", "--units", "mm", "--budget", "0"], "--budget: must be a positive"),
+    "design-compare": (["design-compare", "--out", "dc"], "needs --targets and --fingertips"),
     "adapt": (["adapt", "--targets", "t.h5", "--fingertips", "f.h5", "--threshold", "1.5", "--out", "a"],
               "--threshold"),
     "reproduce": (["reproduce", "--out", "afile/r"], "is a file, not a folder"),
@@ -52,6 +54,8 @@ BAD_INPUT = {
     "bench penalty": (["bench", "penalty", "--targets", "nosuch.h5", "--fingertips", "nosuch.h5", "--out",
                        "b.json"], "nosuch.h5 does not exist"),
     "bench experiments": (["bench", "experiments", "--pairs", "0", "--out", "b.json"], "must be positive"),
+    "bench design": (["bench", "design", "--targets", "t.h5", "--fingertips", "f.h5", "--parts", "0"],
+                     "--parts: must be a positive integer"),
     "demo": (["demo", "--out", "afile/d"], "is a file, not a folder"),
 }
 """One bad input per command (argv, a piece of the expected message); every registered command needs one."""

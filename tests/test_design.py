@@ -111,6 +111,12 @@ def test_masked_training_has_its_token_and_metrics_and_the_plain_one_not(files):
     assert m["masked_fingertip_mse"] > 0 and m["masked_fingertip_pose_mse"] > 0
     assert not any(k.startswith("masked") for k in side_p["metrics"])
     assert side_m["training"]["mask_schedule"] == list(MASK_SCHEDULE) and side_p["training"]["mask_schedule"] is None
+    import csv
+
+    for row in csv.DictReader(files["masked"].log.open()):  # early stopping follows the unmasked validation loss
+        v = {k: float(x) for k, x in row.items()}
+        unmasked = sum(v[f"val_{k}"] for k in ("recon", "latent_t", "latent_g", "pose", "head", "quality"))
+        assert v["val_loss"] == pytest.approx(unmasked, rel=1e-5) and v["val_masked_recon"] > 0
 
 
 def test_masked_training_resumes_bit_identically(files, tmp_path):
