@@ -313,3 +313,17 @@ def test_bench_train_reports_both_rates(tmp_path: Path) -> None:
     saved = json.loads((tmp_path / "b.json").read_text())
     for key in ("loop_samples_per_s", "bare_samples_per_s", "loop_over_bare"):
         assert saved[key] == pytest.approx(r[key]) and r[key] > 0
+
+
+def test_a_run_saved_before_a_config_field_existed_resumes_when_the_field_is_at_its_default():
+    """AE3 runs started before ``mask_schedule``/``mask_weight`` existed still resume (as unmasked runs)."""
+    from dataclasses import replace
+
+    from grammargrasp.train import AE3Config
+    from grammargrasp.train.loop import _comparable, _same_config
+
+    cfg = AE3Config(data="t.h5", fingertips="f.h5", ae1="ae1", ae2="ae2", out="ae3")
+    old = {k: v for k, v in _comparable(cfg).items() if k not in ("mask_schedule", "mask_weight")}
+    assert _same_config(old, cfg) and _same_config(_comparable(cfg), cfg)
+    assert not _same_config(old, replace(cfg, mask_weight=0.7))  # a new field set away from its default
+    assert not _same_config(old, replace(cfg, lr=cfg.lr * 2)) and not _same_config(None, cfg)

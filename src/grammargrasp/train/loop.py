@@ -127,6 +127,22 @@ def _comparable(cfg: TrainConfig) -> dict:
     return {k: v for k, v in cfg.to_json().items() if k not in ("epochs", "patience", "threads", "device", "out")}
 
 
+def _same_config(saved: dict | None, cfg: TrainConfig) -> bool:
+    """Whether a run saved with config ``saved`` may resume as ``cfg``. A field the saved run predates
+    (added to the config since) matches when ``cfg`` leaves it at its default, which is what the old run
+    trained with."""
+    import dataclasses
+    import json
+
+    if saved is None:
+        return False
+    now = _comparable(cfg)
+    defaults = {f.name: json.loads(json.dumps(f.default)) for f in dataclasses.fields(cfg)
+                if f.default is not dataclasses.MISSING}
+    new_at_default = {k for k in set(now) - set(saved) if k in defaults and now[k] == defaults[k]}
+    return {k: v for k, v in now.items() if k not in new_at_default} == saved
+
+
 def _tensorboard(out: Path):  # noqa: ANN202 - optional dependency
     """A SummaryWriter in ``out/tensorboard`` when tensorboard is installed, else None."""
     try:
@@ -147,7 +163,7 @@ def fit(job: Job, cfg: TrainConfig, g_order: torch.Generator, rng: np.random.Gen
         if not resume:
             raise InputError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
         st = ckpt.load_training_state(state_path, job.trainable, opt, g_order, rng)
-        if st.get("kind") != job.kind or st.get("config") != _comparable(cfg):
+        if st.get("kind") != job.kind or not _same_config(st.get("config"), cfg):
             raise InputError(f"{state_path}: saved with another configuration; only --epochs/--patience "
                              "may change on --resume")
         epoch, best, best_epoch, bad = st["epoch"], st["best_val_loss"], st["best_epoch"], st["bad_epochs"]
