@@ -548,6 +548,9 @@ def test_evaluate_head_reports_both_aucs(files, tmp_path):
     m = json.loads((tmp_path / "h.json").read_text())
     assert {"head_auc", "raw_pose_auc", "head_beats_raw_pose"} <= set(m) and m["split"] == "val"
     assert "AUC from z_C" in proc.stdout
+    named = run_cli("evaluate", "head", "--checkpoint", "grasp-aware", "--data", str(files["targets"]),
+                    "--fingertips", str(files["fingertips"]), "--grasps", str(files["grasps"]), "--split", "val")
+    assert named.returncode == 0 and "AUC from z_C" in named.stdout, named.stderr  # a shipped name works too
     bad = run_cli("evaluate", "head", "--checkpoint", str(files["weights"]), "--data", str(files["targets"]))
     assert bad.returncode == 2 and "--grasps" in bad.stderr
 

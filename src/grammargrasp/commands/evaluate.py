@@ -40,7 +40,9 @@ def _head(args: argparse.Namespace) -> int:
         raise InputError("evaluate head needs --grasps (the grasp dataset) and --fingertips")
     if args.split == "all":
         raise InputError("evaluate head scores one held-out split: use --split test or val")
-    m = head_report(args.checkpoint, args.grasps, args.data, args.fingertips, split=args.split)
+    from ..weights import resolve
+
+    m = head_report(resolve(args.checkpoint), args.grasps, args.data, args.fingertips, split=args.split)
     print(f"grasp head on the {args.split} split ({m['candidates']} candidates of {m['pairs']} pairs, "
           f"positive rate {m['positive_rate']:.3f}):")
     print(f"  AUC from z_C (the head)         {m['head_auc']:.4f}")
