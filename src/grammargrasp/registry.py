@@ -11,5 +11,7 @@ PART_SPACES = ("latent", "pose")
 """The search spaces of :func:`.experiments.explore_part` (of ``explore.SPACES``): AE3's latent space, or
 the raw pose."""
 
-EVAL_SPLITS = ("train", "val", "test", "all")
+SPLITS = ("train", "val", "test")
+"""The autoencoders' splits, in the order of their codes in the datasets."""
+EVAL_SPLITS = (*SPLITS, "all")
 """The splits a checkpoint can be scored on (:mod:`.metrics`; ``all``: the whole dataset)."""

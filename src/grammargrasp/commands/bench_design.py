@@ -13,6 +13,7 @@ import argparse
 import time
 from pathlib import Path
 
+from ..registry import SPLITS
 from .argtypes import positive_int
 
 
@@ -22,7 +23,7 @@ def register_bench(bsub: argparse._SubParsersAction) -> None:
     p.add_argument("--targets", required=True, help="target dataset (the weights' own)")
     p.add_argument("--fingertips", required=True, help="fingertip dataset (for the split)")
     p.add_argument("--weights", default="masked", help="masked AE3 checkpoint (default: the shipped `masked`)")
-    p.add_argument("--split", default="val", choices=("train", "val", "test"), help="split of the parts (default val)")
+    p.add_argument("--split", default="val", choices=SPLITS, help="split of the parts (default val)")
     p.add_argument("--parts", type=positive_int, default=3, help="parts to design (default 3)")
     p.add_argument("--out", type=Path, default=Path("bench_design.json"), help="JSON output")
     p.set_defaults(func=_run)

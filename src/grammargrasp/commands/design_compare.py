@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..registry import SPLITS
 from .argtypes import positive_int
 
 
@@ -19,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--targets", help="target dataset (the weights' own, so the split holds unseen parts)")
     p.add_argument("--fingertips", help="fingertip dataset (random designs come from its designs of the split)")
     p.add_argument("--weights", default="masked", help="masked AE3 checkpoint (default: the shipped `masked`)")
-    p.add_argument("--split", default="test", choices=("train", "val", "test"),
+    p.add_argument("--split", default="test", choices=SPLITS,
                    help="the weights' split whose parts are compared (default test; tune on val only)")
     p.add_argument("--parts", type=positive_int, help="only the first N parts of the stratified order (default all)")
     p.add_argument("--budget", type=positive_int, default=40,

@@ -28,10 +28,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..output import write_json, write_text
+from ..registry import SPLITS
 from .search import DesignConfig, config_dict
 
 log = logging.getLogger(__name__)
-SPLITS = ("train", "val", "test")
 
 
 @dataclass(frozen=True)

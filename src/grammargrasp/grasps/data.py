@@ -20,9 +20,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..output import config_json
+from ..registry import SPLITS
 from .sampler import SAMPLERS, SamplerConfig, propose
 
-SPLIT_CODES = ("train", "val", "test")
+SPLIT_CODES = SPLITS
 FAILURES = ("", "start_in_collision", "missed", "not_lifted", "dropped", "unstable")
 """Failure reasons by code ("" = held); unknown reasons raise, so a new one cannot be stored silently."""
 OUTCOME_FLOATS = ("quality", "quality_success", "quality_stability", "quality_force", "least_holding_force_N",

@@ -38,6 +38,7 @@ from ..models import (
     pose_loss,
     standardiser,
 )
+from ..registry import SPLITS
 from ..targets import PHYS_COM
 from .config import AE3Config
 from .data import FingertipArrays, TargetArrays, split_by_group
@@ -46,7 +47,6 @@ from .loop import Job
 from .mask import draw_masks, fingertip_mask
 
 log = logging.getLogger(__name__)
-SPLITS = ("train", "val", "test")
 
 
 @dataclass(frozen=True)
