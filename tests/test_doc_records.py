@@ -128,3 +128,28 @@ def test_the_knn_prior_validation_figures_come_from_the_committed_records(folder
         line = next(x for x in table.splitlines() if x.startswith(f"| {agent} vs pose-knn-prior | all |"))
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert f"| {set_name} | `{agent}` | {_signed(cells[2])} | {_signed(cells[4])} |" in doc
+
+
+def test_the_tuned_pose_validation_figures_come_from_the_committed_records():
+    """docs/grasp-aware.md, the tuned-pose weights on validation set 2: the latent agents' records with
+    those weights (renamed `-tuned`) beside the shipped weights' records on the same pairs give the doc's
+    improvement rows."""
+    import dataclasses
+
+    from grammargrasp.explore import summarize
+    from grammargrasp.explore.adapt import read_records
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    new = read_records(data / "val-tuned-pose" / "seed1" / "records.jsonl")
+    old = read_records(data / "val-latent-spread" / "seed1" / "records.jsonl")
+    assert (data / "val-tuned-pose" / "seed1" / "pairs.json").read_text().count('"name"') == 20
+    tuned = [dataclasses.replace(r, agent=f"{r.agent}-tuned") for r in new]
+    table = adaptation_table(summarize(tuned + old, baselines=("latent-transfer", "pose-reanchored")))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for baseline in ("latent-transfer", "pose-reanchored"):
+        for kind in ("all", "gripper", "target"):
+            line = next(x for x in table.splitlines()
+                        if x.startswith(f"| latent-transfer-tuned vs {baseline} | {kind} |"))
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            assert f"| `{baseline}` | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |" in doc

@@ -1,6 +1,7 @@
 """The adaptation experiment through the real simulator and a (tiny) trained Grammarizer."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -538,6 +539,36 @@ def test_grasp_aware_training_resumes_bit_identically(files, tmp_path):
     assert resumed.best_epoch == full.best_epoch
 
 
+def test_tuned_pose_encoder_learns_with_ae3_and_resumes_bit_identically(files, tmp_path):
+    """--tune-pose: AE2's pose encoder (encoder) or encoder and decoder (path) train with AE3 and the head,
+    the checkpoint carries them, and a resumed run gives the same bytes."""
+    from safetensors.torch import load_file
+
+    from grammargrasp.train import AE3Config, train_ae3
+
+    kw = dict(data=str(files["targets"]), fingertips=str(files["fingertips"]), ae1=str(files["weights"]),
+              ae2=str(files["weights"]), grasps=str(files["grasps"]), latent=5, hidden=(12,), batch_size=16,
+              threads=1, pose_steps=20, bank=16, head_hidden=(8,))
+    plain = load_file(train_ae3(AE3Config(out=str(tmp_path / "p"), epochs=2, **kw)).checkpoint)
+    full = train_ae3(AE3Config(out=str(tmp_path / "a"), epochs=2, tune_pose="encoder", **kw))
+    train_ae3(AE3Config(out=str(tmp_path / "b"), epochs=1, tune_pose="encoder", **kw))
+    resumed = train_ae3(AE3Config(out=str(tmp_path / "b"), epochs=2, tune_pose="encoder", **kw), resume=True)
+    a, b = load_file(full.checkpoint), load_file(resumed.checkpoint)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    enc = [k for k in a if "pose_encoder" in k]
+    dec = [k for k in a if "pose_decoder" in k]
+    assert enc and dec
+    assert any(not torch.equal(a[k], plain[k]) for k in enc)  # the encoder learnt beyond the refit
+    assert all(torch.equal(a[k], plain[k]) for k in dec)      # the decoder is the refit one, frozen
+    assert "val_pose_path" in (tmp_path / "a" / "log.csv").read_text()  # its round-trip term is logged
+    path = load_file(train_ae3(AE3Config(out=str(tmp_path / "c"), epochs=2, tune_pose="path", **kw)).checkpoint)
+    assert any(not torch.equal(path[k], plain[k]) for k in dec)  # "path": the decoder learns as well
+    with pytest.raises(ValueError, match="grasps"):
+        AE3Config(data="t", fingertips="f", ae1="a", ae2="b", tune_pose="encoder")
+    with pytest.raises(ValueError, match="choose one of"):
+        AE3Config(data="t", fingertips="f", ae1="a", ae2="b", grasps="g", tune_pose="all")
+
+
 def test_evaluate_head_reports_both_aucs(files, tmp_path):
     from conftest import run_cli
 
@@ -548,6 +579,8 @@ def test_evaluate_head_reports_both_aucs(files, tmp_path):
     m = json.loads((tmp_path / "h.json").read_text())
     assert {"head_auc", "raw_pose_auc", "head_beats_raw_pose"} <= set(m) and m["split"] == "val"
     assert "AUC from z_C" in proc.stdout
+    pose = [m[f"{a}_pose_{u}"] for a in ("ae3", "ae2") for u in ("mm", "deg")]
+    assert all(math.isfinite(v) and v > 0 for v in pose) and "AE2's pose path alone" in proc.stdout
     named = run_cli("evaluate", "head", "--checkpoint", "grasp-aware", "--data", str(files["targets"]),
                     "--fingertips", str(files["fingertips"]), "--grasps", str(files["grasps"]), "--split", "val")
     assert named.returncode == 0 and "AUC from z_C" in named.stdout, named.stderr  # a shipped name works too
@@ -633,3 +666,14 @@ def test_stage_clock_keeps_the_seconds_of_a_killed_stage(tmp_path):
     ran = []
     StageClock(tmp_path).run("slow", lambda: ran.append(1))
     assert ran == []  # done before: not run again
+
+
+def test_shipped_tuned_pose_weights_are_the_documented_recipe():
+    """--weights tuned-pose: grasp-aware, with the pose path tuned at round-trip weight 10, and a head."""
+    from grammargrasp import weights
+    from grammargrasp.checkpoint import read_sidecar
+
+    g, _ = weights.load("tuned-pose")
+    assert g.grasp_aware
+    t = read_sidecar(weights.resolve("tuned-pose"), "ae3")["training"]
+    assert t["grasps"] and t["tune_pose"] == "path" and t["pose_path_weight"] == 10.0

@@ -181,3 +181,15 @@ def test_workers_exit_when_their_parent_is_killed(pool, tmp_path):
     while any(_alive(p) for p in pids) and time.time() < deadline:
         time.sleep(0.2)
     assert not any(_alive(p) for p in pids), "workers outlived their killed parent"
+
+
+def test_bench_pass_order_balances_drift():
+    """bench experiments times its passes A B B A, so a drift linear in time adds the same to both sums."""
+    from grammargrasp.commands.bench_experiments import pass_order
+
+    assert pass_order(1) == [1, 2]
+    assert pass_order(2) == [1, 2, 2, 1]
+    assert pass_order(3) == [1, 2, 2, 1, 1, 2]
+    order = pass_order(2)
+    drift = [sum(k for k, w in enumerate(order) if w == n) for n in (1, 2)]  # pass index stands for time
+    assert drift[0] == drift[1]

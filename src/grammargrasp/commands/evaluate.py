@@ -49,6 +49,8 @@ def _head(args: argparse.Namespace) -> int:
     print(f"  AUC from the raw pose + [z_T, F_G] {m['raw_pose_auc']:.4f} (same-size MLP "
           f"{m['raw_pose_hidden']}, {m['raw_pose_epochs']} epochs)")
     print("  the head " + ("beats" if m["head_beats_raw_pose"] else "does NOT beat") + " the raw-pose classifier")
+    print(f"  pose of its successful grasps, median: through AE3 {m['ae3_pose_mm']:.2f} mm, "
+          f"{m['ae3_pose_deg']:.1f} deg; AE2's pose path alone {m['ae2_pose_mm']:.2f} mm, {m['ae2_pose_deg']:.1f} deg")
     if args.json:
         write_text(args.json, strict_json(m))
     return 0

@@ -32,6 +32,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "without it AE3 is trained on random pairs, the paper's pairing (docs/grasps.md)")
     p.add_argument("--head-weight", type=float, default=1.0,
                    help="weight of the grasp head's success cross-entropy (ae3 --grasps; default 1)")
+    p.add_argument("--tune-pose", choices=("none", "encoder", "path"), default="none",
+                   help="what of AE2's pose path trains with AE3 and the head (ae3 --grasps), so the pose code F_p "
+                   "is shaped by grasp success: none, the encoder, or encoder and decoder (path) (default none; "
+                   "docs/grasp-aware.md)")
+    p.add_argument("--pose-path-weight", type=float, default=1.0,
+                   help="weight of AE2's own pose round trip while its pose path is tuned (default 1)")
     p.add_argument("--mask", action="store_true",
                    help="the masked AE3 (ae3 --grasps): a learned mask token, and every successful triple also "
                    "reconstructed from a copy with its fingertip slots (F_G) hidden, so that AE3 can propose a "
@@ -89,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
             ae1, ae2 = (str(resolve(a)) if a in NAMED else a for a in (args.ae1, args.ae2))
             cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=ae1, ae2=ae2,
                                 grasps=args.grasps or "", head_weight=args.head_weight,
-                                mask_schedule=_schedule(args), mask_weight=args.mask_weight, **common), train_ae3
+                                tune_pose=args.tune_pose, pose_path_weight=args.pose_path_weight, mask_schedule=_schedule(args), mask_weight=args.mask_weight, **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
     res = fn(cfg, resume=args.resume)

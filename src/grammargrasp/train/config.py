@@ -84,6 +84,10 @@ class AE2Config(TrainConfig):
     """BCE weight of occupied voxels; None = sqrt(empty / occupied) on the training split."""
 
 
+TUNE_POSE = ("none", "encoder", "path")
+"""Choices of ``AE3Config.tune_pose``."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class AE3Config(TrainConfig):
     """AE3 training on (target, fingertip) pairs with AE1 and AE2 frozen."""
@@ -121,6 +125,12 @@ class AE3Config(TrainConfig):
     """Adam steps of the AE2 pose-path fit on grasp poses, before AE3 (grasp-aware; deterministic)."""
     bank: int = 2048
     """Successful training grasps kept in the head as start candidates (grasp-aware)."""
+    tune_pose: str = "none"
+    """What of AE2's pose path trains with AE3 and the head after its refit (grasp-aware; train/grasp.py):
+    "none" (both frozen), "encoder" (f_FC learns, the decoder stays frozen) or "path" (encoder and
+    decoder learn). Tuned, F_p is shaped by what decides a grasp, not only by reconstruction."""
+    pose_path_weight: float = 1.0
+    """Weight of AE2's own pose round trip on every candidate while the pose path is tuned."""
     mask_schedule: tuple[float, ...] | None = None
     """The masked AE3 (grasp-aware only; docs/design.md): probabilities of the masking modes of
     ``train.mask.MASK_MODES`` for the masked copy of every successful triple (``--mask`` takes
@@ -133,6 +143,12 @@ class AE3Config(TrainConfig):
         super().__post_init__()
         if self.grasps and (self.pose_steps < 0 or self.bank < 1 or self.latent_noise < 0):
             raise ValueError("pose_steps must be >= 0, bank >= 1 and latent_noise >= 0")
+        if self.tune_pose not in TUNE_POSE:
+            raise ValueError(f"tune_pose {self.tune_pose!r} (--tune-pose): choose one of {', '.join(TUNE_POSE)}")
+        if self.tune_pose != "none" and not self.grasps:
+            raise ValueError("--tune-pose trains the pose code on grasps: give grasps (--grasps)")
+        if self.pose_path_weight < 0:
+            raise ValueError("pose_path_weight (--pose-path-weight) must be >= 0")
         if self.mask_schedule is not None:
             from .mask import check_schedule
 

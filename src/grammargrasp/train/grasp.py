@@ -10,7 +10,10 @@ Three steps, all on the training split of the grasp dataset (its pairs keep the 
    is added to z_C before decoding the positives: nearby z_C decode to nearby grasps.
 3. **The grasp-quality head** on z_C is trained jointly on every candidate, positives and negatives:
    cross-entropy on success and squared error on quality; its gradient reaches AE3's encoder, so z_C
-   must carry what decides a grasp.
+   must carry what decides a grasp. With ``tune_pose`` (``--tune-pose encoder|path``) it also reaches
+   AE2's pose encoder (and, for "path", its decoder), so F_p itself is shaped by success, while a term on
+   AE2's own pose round trip (every candidate, ``pose_path_weight``) keeps F_p a code of the pose; the
+   reconstruction targets are the detached F_p.
 
 The head also stores a bank of successful training grasps, relative to their part's centre of mass,
 from which :meth:`Grammarizer.start_candidates` picks the learnt start of a new pair.
@@ -155,21 +158,35 @@ def auc(scores: np.ndarray, labels: np.ndarray) -> float:
     return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-@torch.no_grad()
-def frozen_encodings(ae1, ae2, g: GraspArrays, targets: TargetArrays, tips: FingertipArrays):
+def frozen_encodings(ae1, ae2, g: GraspArrays, targets: TargetArrays, tips: FingertipArrays,
+                     live_pose: bool = False):
     """rows (B,) of ``g`` -> z_GT (B, m_T + m_G) = [z_T, F_G, F_p(pose)], from encodings made once: z_T per
-    target sample, F_G per design, F_p per candidate (AE1 and AE2 frozen)."""
+    target sample, F_G per design, F_p per candidate (AE1 and AE2 frozen).
+
+    ``live_pose``: F_p is encoded at each call by the pose encoder of the ``ae2`` passed to it (default the
+    one given here), with gradient when enabled: for training that encoder with AE3
+    (``AE3Config.tune_pose``)."""
     t_ids, t_row = np.unique(g.target, return_inverse=True)
     d_ids, d_row = np.unique(g.design, return_inverse=True)
     tt, dd = torch.from_numpy(t_ids), torch.from_numpy(d_ids)
-    z_t = _encode_rows(lambda r: ae1.encode(targets.voxels[tt[r]], targets.physical[tt[r]],
-                                            targets.environment[tt[r]]), len(t_ids))
-    f_g = _encode_rows(lambda r: ae2.enc_fc(ae2.encoder(tips.design_voxels[dd[r]].to(torch.float32))), len(d_ids))
-    f_p = _encode_rows(lambda r: ae2.pose_encoder(ae2.pose_features(g.pose[r])), len(g.pose))
+    with torch.no_grad():
+        z_t = _encode_rows(lambda r: ae1.encode(targets.voxels[tt[r]], targets.physical[tt[r]],
+                                                targets.environment[tt[r]]), len(t_ids))
+        f_g = _encode_rows(lambda r: ae2.enc_fc(ae2.encoder(tips.design_voxels[dd[r]].to(torch.float32))),
+                           len(d_ids))
+        f_p = None if live_pose else _encode_rows(lambda r: ae2.pose_encoder(ae2.pose_features(g.pose[r])),
+                                                  len(g.pose))
     t_row, d_row = torch.from_numpy(t_row), torch.from_numpy(d_row)
+    default_ae2 = ae2
 
-    def z_gt(rows: torch.Tensor) -> torch.Tensor:
-        return torch.cat([z_t[t_row[rows]], f_g[d_row[rows]], f_p[rows]], dim=1)
+    def z_gt(rows: torch.Tensor, ae2=None) -> torch.Tensor:
+        if f_p is None:
+            a = ae2 if ae2 is not None else default_ae2
+            dev = next(a.pose_encoder.parameters()).device
+            fp = a.pose_encoder(a.pose_features(g.pose[rows].to(dev))).cpu()
+        else:
+            fp = f_p[rows]
+        return torch.cat([z_t[t_row[rows]], f_g[d_row[rows]], fp], dim=1)
 
     return z_gt
 
@@ -210,14 +227,16 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     log.info("AE2 pose path refitted on %d training grasp poses (loss %.5f)", len(tr),
              pose_info["pose_path_final_loss"])
 
-    z_gt = frozen_encodings(ae1, ae2, g, targets, tips)
+    tune = cfg.tune_pose != "none"
+    z_gt = frozen_encodings(ae1, ae2, g, targets, tips, live_pose=tune)
     k_g = ae2.config.shape_latent
     pos_tr = tr[g.success[tr].bool()]
     arch = FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
                           latent=cfg.latent or 32, hidden=cfg.hidden, mask_token=cfg.mask_schedule is not None)
     ae3 = fresh_model(arch, g_init)
     head = fresh_model(GraspHeadConfig(latent=arch.latent, hidden=cfg.head_hidden, bank=cfg.bank), g_init)
-    mean, std = standardiser(z_gt(pos_tr))
+    with torch.no_grad():
+        mean, std = standardiser(z_gt(pos_tr))
     ae3.set_normalisation(mean, std)
     pick = pos_tr[torch.randperm(len(pos_tr), generator=g_init)[: cfg.bank]]
     bank = g.pose[pick].to(torch.float32).clone()
@@ -225,11 +244,18 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     if len(bank) < cfg.bank:  # fewer positives than slots: repeat them (the start takes the best anyway)
         bank = bank[torch.arange(cfg.bank) % len(bank)]
     head.bank.copy_(bank)
-    trainable = torch.nn.ModuleDict({"ae3": ae3, "head": head}).to(dev)
+    parts_trained = {"ae3": ae3, "head": head}
+    if tune:  # AE2's pose encoder (and decoder) learn with AE3 and the head; the round trip keeps F_p a pose code
+        ae2.pose_encoder.requires_grad_(True)
+        parts_trained["pose_encoder"] = ae2.pose_encoder
+        if cfg.tune_pose == "path":
+            ae2.pose_decoder.requires_grad_(True)
+            parts_trained["pose_decoder"] = ae2.pose_decoder
+    trainable = torch.nn.ModuleDict(parts_trained).to(dev)
     model = Grammarizer(ae1, ae2, ae3, head)
 
     def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
-        zgt = z_gt(rows).to(dev)
+        zgt = z_gt(rows).to(dev)  # with tune_pose: F_p carries the encoder's gradient
         succ, qual = g.success[rows].to(dev), g.quality[rows].to(dev)
         z_c = ae3.encode(zgt)  # (B, m_C)
         logit, q_hat = head(z_c)
@@ -240,13 +266,13 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
         if pos.any():
             gen = torch.Generator().manual_seed(int(rows.sum()) * 1_000_003 + len(rows))  # from the batch's rows:
             true_pose = ae2.normalise_pose(g.pose[rows][pos.cpu()].to(dev))               # a resume sees the same draws
-            parts = _recon_terms(ae3, ae2, z_c[pos], zgt[pos], true_pose, cfg.latent_noise, gen, k_g)
+            parts = _recon_terms(ae3, ae2, z_c[pos], zgt[pos].detach(), true_pose, cfg.latent_noise, gen, k_g)
             total = sum(_weigh(cfg, parts).values())
             if cfg.mask_schedule is not None:  # the masked copies (train/mask.py), drawn after the noise
                 mask = draw_masks(int(pos.sum()), arch.target_latent, k_g, arch.fingertip_latent,
                                   tuple(cfg.mask_schedule), gen).to(dev)
-                masked = _recon_terms(ae3, ae2, ae3.encode(zgt[pos], mask), zgt[pos], true_pose, cfg.latent_noise,
-                                      gen, k_g)
+                masked = _recon_terms(ae3, ae2, ae3.encode(zgt[pos], mask), zgt[pos].detach(), true_pose,
+                                      cfg.latent_noise, gen, k_g)
                 if ae3.training:  # validation (eval mode) scores the unmasked loss only: early stopping and
                     total = total + cfg.mask_weight * sum(_weigh(cfg, masked).values())  # the best epoch follow
                     # the recipe's own criterion; the masked terms are still logged (val_masked_*)
@@ -258,13 +284,20 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
             if cfg.mask_schedule is not None:
                 parts |= {f"masked_{k}": zero for k in ("recon", "latent_t", "latent_g", "pose")}
         total = total + cfg.head_weight * l_head + cfg.quality_weight * l_qual
-        return total, {**parts, "head": l_head, "quality": l_qual}
+        extra = {}
+        if tune:  # AE2's own pose round trip stays exact: F_p must still decode to the pose without AE3
+            m_t = ae3.config.target_latent
+            p_all = g.pose[rows].to(dev)
+            extra["pose_path"] = pose_loss(ae2.pose_decoder(zgt[:, m_t + k_g:]), ae2.normalise_pose(p_all))
+            total = total + cfg.pose_path_weight * extra["pose_path"]
+        return total, {**parts, "head": l_head, "quality": l_qual, **extra}
 
     @torch.no_grad()
     def metrics(m: Grammarizer) -> dict:
-        out = grasp_metrics(m, z_gt, g, va)
+        zg = (lambda r: z_gt(r, m.ae2)) if tune else z_gt  # the model's own pose encoder when it was trained
+        out = grasp_metrics(m, zg, g, va)
         if cfg.mask_schedule is not None:
-            out |= masked_metrics(m, z_gt, g, va)
+            out |= masked_metrics(m, zg, g, va)
         return out
 
     info = {"normalisation": {"z_mean": mean.tolist(), "z_std": std.tolist()},
@@ -341,7 +374,7 @@ def head_report(checkpoint: str | Path, grasps: str | Path, targets: str | Path,
     t = side.get("training", {})
     check_grasps(g, AE3Config(split_seed=t.get("split_seed", 0), val_fraction=t.get("val_fraction", 0.1),
                               test_fraction=t.get("test_fraction", 0.1)), tg, ft)
-    z_gt = frozen_encodings(gz.ae1, gz.ae2, g, tg, ft)
+    z_gt = frozen_encodings(gz.ae1, gz.ae2, g, tg, ft)  # with the checkpoint's own (maybe tuned) pose encoder
     rows = {s: torch.from_numpy(g.rows(s)) for s in SPLITS}
     with torch.no_grad():
         head_scores = {s: gz.head(gz.ae3.encode(z_gt(r)))[0].numpy() for s, r in rows.items()}
@@ -380,7 +413,25 @@ def head_report(checkpoint: str | Path, grasps: str | Path, targets: str | Path,
         base = net(x[split])[:, 0].numpy()
     labels = y[split].numpy()
     head_auc, base_auc = auc(head_scores[split], labels), auc(base, labels)
+    poses = pose_fidelity(gz, z_gt, g, rows[split])
     return {"split": split, "candidates": int(len(labels)), "positive_rate": float(labels.mean()),
             "head_auc": head_auc, "raw_pose_auc": base_auc, "head_beats_raw_pose": bool(head_auc > base_auc),
             "raw_pose_hidden": [*gz.ae3.config.hidden, *gz.head.config.hidden], "raw_pose_epochs": epochs,
-            "pairs": int(len(np.unique(g.pair[rows[split].numpy()])))}
+            "pairs": int(len(np.unique(g.pair[rows[split].numpy()]))), **poses}
+
+
+@torch.no_grad()
+def pose_fidelity(gz: Grammarizer, z_gt, g: GraspArrays, rows: torch.Tensor) -> dict:
+    """Median pose errors on the successful grasps of ``rows``: through AE3 (z_GT -> z_C -> decoded pose)
+    and through AE2's own pose path alone (F_p -> pose), in mm and degrees."""
+    from ..metrics import pose_errors
+
+    pos = rows[g.success[rows].bool()]
+    zgt, true = z_gt(pos), g.pose[pos]
+    _, zg_hat = gz.ae3.split(gz.ae3.decode(gz.ae3.encode(zgt)))
+    m_t = gz.ae3.config.target_latent
+    out = {}
+    for name, pose in (("ae3", gz.ae2.decode_pose(zg_hat)), ("ae2", gz.ae2.decode_pose(zgt[:, m_t:]))):
+        mm, deg = pose_errors(pose.double(), true)
+        out[f"{name}_pose_mm"], out[f"{name}_pose_deg"] = float(mm.median()), float(deg.median())
+    return out

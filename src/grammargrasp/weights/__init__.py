@@ -20,7 +20,8 @@ from ..errors import InputError
 WEIGHTS_DIR = Path(__file__).resolve().parent
 SHIPPED = WEIGHTS_DIR / "ae3.safetensors"
 NAMED = {"grasp-aware": SHIPPED, "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors",
-         "masked": WEIGHTS_DIR / "ae3-masked.safetensors"}
+         "masked": WEIGHTS_DIR / "ae3-masked.safetensors",
+         "tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors"}
 """Shipped checkpoints by name (``--weights NAME``)."""
 
 
