@@ -153,3 +153,32 @@ def test_the_tuned_pose_validation_figures_come_from_the_committed_records():
                         if x.startswith(f"| latent-transfer-tuned vs {baseline} | {kind} |"))
             cells = [c.strip() for c in line.strip("|").split("|")]
             assert f"| `{baseline}` | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |" in doc
+
+
+@pytest.mark.parametrize("files, rows", [
+    ([("val-tuned-pose/seed0", "-tuned"), ("val-latent-spread/seed0-v3", ""), ("val-latent-spread/seed0-reanch", "")],
+     [("1", "latent-reanchored", "latent-transfer", "target"), ("1", "latent-transfer", "pose-reanchored", "all"),
+      ("1", "latent-transfer", "pose-reanchored", "gripper"), ("1", "latent-transfer", "pose-reanchored", "target")]),
+    ([("val-tuned-pose/seed1-reanchored", "-tuned"), ("val-tuned-pose/seed1", "-tuned"), ("val-latent-spread/seed1", "")],
+     [("2", "latent-reanchored", "latent-transfer", "target")]),
+])
+def test_the_latent_reanchored_validation_figures_come_from_the_committed_records(files, rows):
+    """docs/grasp-aware.md, `latent-reanchored` with the tuned weights: its rows are the report of the
+    committed records, the tuned runs renamed `-tuned` beside the shipped weights' runs of the same pairs."""
+    import dataclasses
+
+    from grammargrasp.explore import summarize
+    from grammargrasp.explore.adapt import read_records
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    records = [dataclasses.replace(r, agent=r.agent + suffix) for folder, suffix in files
+               for r in read_records(data / folder / "records.jsonl")]
+    table = adaptation_table(summarize(records, baselines=("pose-reanchored", "latent-transfer-tuned")))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for set_name, cand, base, kind in rows:
+        c_name = f"{cand}-tuned"
+        b_name = f"{base}-tuned" if base != "pose-reanchored" else base
+        line = next(x for x in table.splitlines() if x.startswith(f"| {c_name} vs {b_name} | {kind} |"))
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert f"| {set_name} | `{cand}` vs `{base}` | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |" in doc

@@ -394,6 +394,31 @@ def test_transfer_keeps_the_learned_grasp_after_a_gripper_change_and_re_encodes_
     np.testing.assert_array_equal(mean_c, mean)
 
 
+def test_reanchored_transfer_moves_the_learned_grasp_with_the_centre_of_mass(world):
+    """latent-reanchored: after a target change the new space decodes, at zero, to the grasp phase 1
+    learned shifted by the change of centre of mass; after a gripper change it is latent-transfer."""
+    a, c = Task(0, 0), Task(1, 0)
+    space_a = world.latent_space(a)
+    mean = np.random.default_rng(4).normal(0, 0.3, space_a.dim)
+    learned = space_a.to_poses(mean[None]).poses[0]
+    shift = world.start_pose(c)[:3] - world.start_pose(a)[:3]
+    assert np.abs(shift).max() > 1e-4  # the two parts' centres of mass differ
+    space_c, mean_c = world.reanchored_latent_space(a, c, space_a, mean)
+    np.testing.assert_array_equal(mean_c, np.zeros(space_c.dim))
+    at_c = space_c.to_poses(mean_c[None]).poses[0]
+    anchored_a = space_a.to_poses(np.zeros((1, space_a.dim))).poses[0]
+    tol = 3 * np.abs(anchored_a[:3] - world.latent_start(a)[:3]).max() + 2e-3
+    np.testing.assert_allclose(at_c[:3], learned[:3] + shift, atol=tol)
+    assert abs(np.dot(at_c[3:], learned[3:])) > 0.98
+    assert space_c.screens(0) and not space_c.screens(1)
+    b = Task(0, 1)
+    space_b, _ = world.reanchored_latent_space(a, b, space_a, mean)
+    ref_b, _ = world.transferred_latent_space(a, b, space_a, mean)
+    np.testing.assert_allclose(space_b.to_poses(np.zeros((1, space_b.dim))).poses,
+                               ref_b.to_poses(np.zeros((1, ref_b.dim))).poses)
+    assert [a.name for a in make_agents(world, ("latent-reanchored",))] == ["latent-reanchored"]
+
+
 def test_an_agent_with_space_after_recenters_its_policy_at_the_change(files):
     from grammargrasp.explore import ChangePair, run_adaptation
 

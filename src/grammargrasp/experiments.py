@@ -199,9 +199,26 @@ class TaskWorld:
         if after.target != before.target:
             return self.latent_space(after, screen), np.asarray(mean, dtype=np.float64)
         learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0]
-        s = self.target(after.target)
-        z_c, z_t, z_g = encode_task(self.grammarizer, s, self.fingertip(after.fingertip), s.environment, learned)
-        new = latent_space(self.grammarizer, z_c, z_t, z_g, learned, screen=screen)
+        return self._anchored_on(after, learned, screen)
+
+    def reanchored_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
+                                screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
+        """Phase 2's latent space for agent ``latent-reanchored``: (space, the policy mean to move to).
+
+        The grasp the policy learned (its mean, decoded) is carried to the new task the way
+        ``pose-reanchored`` carries its offset: relative to the task's top-down prior, i.e. moved with the
+        part's centre of mass (the prior's rotation is the same for every part). The new pair is encoded
+        with that pose, the space anchored on it, and the policy mean goes to the anchor (zero); the spread
+        carries over. After a gripper change the part and its prior stay, so this is ``latent-transfer``.
+        """
+        learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0].copy()
+        learned[:3] += self.start_pose(after)[:3] - self.start_pose(before)[:3]
+        return self._anchored_on(after, learned, screen)
+
+    def _anchored_on(self, task: Task, pose: np.ndarray, screen: str) -> tuple[LatentSpace, np.ndarray]:
+        s = self.target(task.target)
+        z_c, z_t, z_g = encode_task(self.grammarizer, s, self.fingertip(task.fingertip), s.environment, pose)
+        new = latent_space(self.grammarizer, z_c, z_t, z_g, pose, screen=screen)
         return new, np.zeros(new.dim)
 
     def knn_prior_space(self, task: Task) -> ReanchoredPoseSpace:
@@ -492,6 +509,7 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent-screened": lambda world: lambda task: world.latent_space(task, screen="every"),
     "latent-no-screen": lambda world: lambda task: world.latent_space(task, screen="none"),
     "latent-transfer": lambda world: world.latent_space,
+    "latent-reanchored": lambda world: world.latent_space,
     "latent-spread": lambda world: lambda task: world.latent_space(task, spread="learnt"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
@@ -507,6 +525,9 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 - ``latent-transfer``: ``latent``, except that after a gripper change its space is anchored on the
   grasp it learned on the (unchanged) part rather than on the new pair's learnt start
   (:meth:`TaskWorld.transferred_latent_space`);
+- ``latent-reanchored``: ``latent-transfer``, except that after a target change too the learned grasp is
+  carried over, moved with the part's centre of mass as ``pose-reanchored`` moves its offset, and the
+  new pair's space anchored on it (:meth:`TaskWorld.reanchored_latent_space`);
 - ``latent-spread``: ``latent-transfer`` whose initial spread is learnt from the head (:func:`learnt_spread`)
   rather than matched to the pose agent's: the one agent whose spread in pose space differs at the start;
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
@@ -525,6 +546,7 @@ DEFAULT_AGENTS = ("latent", "pose", "pose-reanchored", "pose-learned-start")
 
 TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-transfer": lambda world: world.transferred_latent_space,
+    "latent-reanchored": lambda world: world.reanchored_latent_space,
     "latent-spread": lambda world: world.transferred_latent_space,
 }
 """Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
