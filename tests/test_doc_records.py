@@ -159,7 +159,8 @@ def test_the_tuned_pose_validation_figures_come_from_the_committed_records():
     ([("val-tuned-pose/seed0", "-tuned"), ("val-latent-spread/seed0-v3", ""), ("val-latent-spread/seed0-reanch", "")],
      [("1", "latent-reanchored", "latent-transfer", "target"), ("1", "latent-transfer", "pose-reanchored", "all"),
       ("1", "latent-transfer", "pose-reanchored", "gripper"), ("1", "latent-transfer", "pose-reanchored", "target")]),
-    ([("val-tuned-pose/seed1-reanchored", "-tuned"), ("val-tuned-pose/seed1", "-tuned"), ("val-latent-spread/seed1", "")],
+    ([("val-tuned-pose/seed1-reanchored", "-tuned"), ("val-tuned-pose/seed1", "-tuned"),
+      ("val-latent-spread/seed1", "")],
      [("2", "latent-reanchored", "latent-transfer", "target")]),
 ])
 def test_the_latent_reanchored_validation_figures_come_from_the_committed_records(files, rows):

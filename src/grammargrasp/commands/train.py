@@ -95,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
             ae1, ae2 = (str(resolve(a)) if a in NAMED else a for a in (args.ae1, args.ae2))
             cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=ae1, ae2=ae2,
                                 grasps=args.grasps or "", head_weight=args.head_weight,
-                                tune_pose=args.tune_pose, pose_path_weight=args.pose_path_weight, mask_schedule=_schedule(args), mask_weight=args.mask_weight, **common), train_ae3
+                                tune_pose=args.tune_pose, pose_path_weight=args.pose_path_weight,
+                                mask_schedule=_schedule(args), mask_weight=args.mask_weight, **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
     res = fn(cfg, resume=args.resume)
