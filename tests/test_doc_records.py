@@ -183,3 +183,17 @@ def test_the_latent_reanchored_validation_figures_come_from_the_committed_record
         line = next(x for x in table.splitlines() if x.startswith(f"| {c_name} vs {b_name} | {kind} |"))
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert f"| {set_name} | `{cand}` vs `{base}` | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |" in doc
+
+
+def test_the_tuned_pose_held_out_table_comes_from_the_committed_records():
+    """docs/grasp-aware.md, the held-out experiment with the tuned-pose weights (20 pairs of each change x 5
+    seeds x 5 agents, cap 400): the committed records regenerate its table exactly."""
+    from grammargrasp.explore import summarize
+    from grammargrasp.explore.adapt import read_records
+    from grammargrasp.report import adaptation_table
+
+    records = read_records(ROOT / "docs" / "data" / "adapt-tuned-pose" / "records.jsonl")
+    assert len(records) == 1000
+    table = adaptation_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
+                                                           "pose-knn-prior")))
+    assert table in (ROOT / "docs" / "grasp-aware.md").read_text()
