@@ -99,6 +99,16 @@ def test_shipped_weights_load_and_decode_unit_quaternions():
     assert np.all(pose[:, 3] >= 0)
 
 
+def test_the_default_weights_are_the_tuned_pose_ones():
+    from grammargrasp import weights
+
+    assert weights.resolve(None) == weights.SHIPPED == weights.NAMED["tuned-pose"]
+    g, side = weights.load()
+    assert g.grasp_aware and side["training"]["tune_pose"] == "path" and side["training"]["pose_path_weight"] == 10
+    assert weights.names_help().startswith("tuned-pose (the default), grasp-aware")
+    assert weights.resolve("grasp-aware").name == "ae3.safetensors"  # the earlier default, still by name
+
+
 def test_show_refuses_a_non_png_output_and_makes_its_folder(tmp_path):
     assert run_cli("data", "targets", "--count", "24", "--out", "t.h5", cwd=tmp_path).returncode == 0
     assert_one_line_error(run_cli("show", "t.h5", "--out", "t.h5", cwd=tmp_path), "PNG")

@@ -74,18 +74,19 @@ def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     config = AdaptConfig(phase1_budget=30, phase2_budget=20, stop=StopConfig(window=5, threshold=0.8))
     records = run_protocol(pairs, make_agents(world), world.objective, seeds=[0], config=config,
                            log_dir=files["dir"] / "adapt", progress=False)
-    assert len(records) == 8  # latent, pose, pose-reanchored, pose-learned-start on each pair
+    assert len(records) == 8  # latent-transfer, pose, pose-reanchored, pose-learned-start on each pair
     for r in records:
         assert 1 <= r.phase1.episodes_run <= 30 and 1 <= r.phase2.episodes_run <= 20
         assert len(r.phase1.successes) == r.phase1.episodes_run
         if r.phase1.reached:
             assert r.phase1.reached_at >= 5 and np.mean(r.phase1.successes[r.phase1.reached_at - 5:
                                                                              r.phase1.reached_at]) >= 0.8
-    lines = (files["dir"] / "adapt" / "latent" / pairs[0].name / "seed0" / "phase1.jsonl").read_text().splitlines()
+    log = files["dir"] / "adapt" / "latent-transfer" / pairs[0].name / "seed0" / "phase1.jsonl"
+    lines = log.read_text().splitlines()
     first = json.loads(lines[0])
     assert "quality" in first["outcome"] and len(first["pose"]) == 7
     s = summarize(records)
-    assert set(s["agents"]) == {"latent", "pose", "pose-reanchored", "pose-learned-start"}
+    assert set(s["agents"]) == {"latent-transfer", "pose", "pose-reanchored", "pose-learned-start"}
 
 
 def test_no_feasible_pair_is_a_clear_error(world):
@@ -136,9 +137,10 @@ def test_adapt_command_writes_records_summary_and_plots_resumes_and_reports(file
     args = _adapt_args(files, tmp_path / "a")
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
-    for agent in ("latent", "pose", "pose-reanchored", "pose-learned-start"):
+    for agent in ("latent-transfer", "pose", "pose-reanchored", "pose-learned-start"):
         assert f"| {agent} | target |" in proc.stdout
-    assert "| latent vs pose | target |" in proc.stdout and "| latent vs pose-reanchored | target |" in proc.stdout
+    assert "| latent-transfer vs pose | target |" in proc.stdout
+    assert "| latent-transfer vs pose-reanchored | target |" in proc.stdout
     records = (tmp_path / "a" / "records.jsonl").read_text()
     assert len(records.splitlines()) == 4
     for png in ("curves.png", "km.png"):

@@ -134,8 +134,8 @@ def test_evaluate_ae1_ae2_from_an_ae3_checkpoint(kind: str, runs: dict, tmp_path
 def test_evaluate_ae1_takes_a_shipped_name(runs: dict) -> None:
     from grammargrasp.weights import SHIPPED
 
-    by_name = evaluate_checkpoint("ae1", "grasp-aware", runs["targets"], split="test")
-    assert by_name == evaluate_checkpoint("ae1", SHIPPED, runs["targets"], split="test")
+    by_name = evaluate_checkpoint("ae1", "tuned-pose", runs["targets"], split="test")
+    assert by_name == evaluate_checkpoint("ae1", SHIPPED, runs["targets"], split="test")  # the default
     assert by_name["n_samples"] > 0 and np.isfinite(by_name["feature_iou"])
 
 
@@ -167,7 +167,7 @@ def test_range_script_reproduces_the_stored_range(runs: dict, tmp_path: Path) ->
 
 
 def test_shipped_weights_carry_a_training_range() -> None:
-    for name in ("ae3.json", "ae3-random.json"):
+    for name in ("ae3-tuned-pose.json", "ae3.json", "ae3-random.json"):
         side = json.loads((Path(tr.__file__).parent / "weights" / name).read_text())
         rng = side["training_range"]
         assert rng["source"] == Path(side["training"]["data"]).name == "targets16.h5"

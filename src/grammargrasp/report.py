@@ -51,9 +51,15 @@ def adaptation_table(summary: dict) -> str:
     return "\n".join(rows)
 
 
+TABLE_ONE_AGENTS = ("latent-transfer", "latent")
+"""The latent agents whose improvement over ``pose`` Table I's RL row shows, the first one present."""
+
+
 def table_one(ae: dict, summary: dict | None) -> str:
     """The paper's Table I beside the measured figures (accuracy as the paper defines it, plus IoU)."""
-    imp = (summary or {}).get("improvement", {}).get("latent_vs_pose", {}).get("all", {}).get("phase2", {})
+    found = (summary or {}).get("improvement", {})
+    agent = next((a for a in TABLE_ONE_AGENTS if f"{a}_vs_pose" in found), "latent")
+    imp = found.get(f"{agent}_vs_pose", {}).get("all", {}).get("phase2", {})
     rows = ["| model | paper accuracy | measured accuracy | measured IoU / pose error | notes |",
             "| --- | --- | --- | --- | --- |",
             f"| AE1 | {PAPER['ae1_accuracy']}% | {_f(ae.get('ae1_accuracy'), '{:.2f}')}% | IoU "
@@ -66,6 +72,6 @@ def table_one(ae: dict, summary: dict | None) -> str:
             "latent reconstruction |",
             f"| RL agent | {PAPER['rl_improvement']}% faster | {_pct(imp.get('value'))} "
             f"[{_pct(imp.get('ci95_low'))}, {_pct(imp.get('ci95_high'))}] | "
-            f"{imp.get('pairs', 0)} change pairs | restricted mean episodes to 80% after a change, latent vs pose "
+            f"{imp.get('pairs', 0)} change pairs | restricted mean episodes to 80% after a change, {agent} vs pose "
             "(positive: faster) |"]
     return "\n".join(rows)

@@ -14,6 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from ..experiments import AGENTS, DEFAULT_AGENTS
     from ..explore import EXPLORERS
     from ..parallel import BACKENDS
+    from ..weights import names_help
 
     p = sub.add_parser(
         "adapt", help="the adaptation experiment: latent vs raw-pose agents after a gripper or target change",
@@ -31,8 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="grasp dataset (`grammargrasp data grasps`) whose train-split grasps make agent "
                    "pose-knn-prior's prior; needed only by that agent")
     p.add_argument("--weights", default=None,
-                   help="AE3 checkpoint or run folder, or a shipped name: grasp-aware (the default) or "
-                   "random-pairing (the paper's pairing, for the ablation)")
+                   help=f"AE3 checkpoint or run folder, or a shipped name: {names_help()} "
+                   "(random-pairing: the paper's pairing, for the ablation)")
     p.add_argument("--agents", default=",".join(DEFAULT_AGENTS),
                    help=f"comma-separated agents of {', '.join(AGENTS)} (default all)")
     p.add_argument("--split", choices=SPLITS, default="test",

@@ -10,6 +10,7 @@ from .argtypes import positive_int
 def register(subparsers: argparse._SubParsersAction) -> None:
     from ..registry import EVAL_SPLITS as SPLITS
     from ..registry import MODEL_KINDS as KINDS
+    from ..weights import names_help
 
     p = subparsers.add_parser(
         "evaluate", help="reconstruction metrics of a trained AE1, AE2 or AE3",
@@ -19,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="ae1|ae2|ae3: reconstruction (ae1 and ae2 also from an AE3 checkpoint, which holds "
                    "them); head: the grasp head's AUC beside a same-size raw-pose classifier (needs --grasps)")
     p.add_argument("--checkpoint", required=True,
-                   help="weights file (MODEL.safetensors), run folder, or a shipped name (grasp-aware, random-pairing)")
+                   help=f"weights file (MODEL.safetensors), run folder, or a shipped name ({names_help()})")
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2)")
     p.add_argument("--fingertips", help="fingertip dataset (ae3, head)")
     p.add_argument("--grasps", help="grasp dataset (head)")

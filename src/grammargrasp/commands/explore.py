@@ -16,6 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from ..io import UNITS
     from ..registry import PART_SPACES
     from ..userparts import TARGET_HELP
+    from ..weights import names_help
 
     p = sub.add_parser(
         "explore", help="find a grasp of a part: PoWER in AE3's latent space (or the raw pose), in MuJoCo",
@@ -27,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--units", choices=tuple(UNITS), default=None, help="units of a mesh file target")
     p.add_argument("--fingertip", default="flat", help=HELP_TIP + " (default flat)")
     p.add_argument("--weights", default=None,
-                   help="AE3 checkpoint or run folder, or a shipped name (grasp-aware, the default; random-pairing)")
+                   help=f"AE3 checkpoint or run folder, or a shipped name ({names_help()})")
     p.add_argument("--space", choices=PART_SPACES, default="latent",
                    help="search AE3's latent space (default) or the raw pose (the paper's baseline)")
     p.add_argument("--explorer", choices=tuple(EXPLORERS), default="power",

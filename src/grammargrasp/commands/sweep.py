@@ -13,6 +13,7 @@ from .argtypes import positive_int
 def register(subparsers: argparse._SubParsersAction) -> None:
     from ..adaptation import SPLITS
     from ..parallel import BACKENDS
+    from ..weights import names_help
 
     p = subparsers.add_parser(
         "sweep", help="explore latent and pose over held-out parts of every class, with several fingertips",
@@ -24,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "recorded and left out of the rates. See docs/exploration.md.")
     p.add_argument("--targets", required=True, type=Path, help="target dataset (.h5), the weights' own")
     p.add_argument("--weights", default=None,
-                   help="AE3 checkpoint or run folder, or a shipped name (grasp-aware, the default; random-pairing)")
+                   help=f"AE3 checkpoint or run folder, or a shipped name ({names_help()})")
     p.add_argument("--per-class", type=positive_int, default=1, help="held-out samples per class (default 1)")
     p.add_argument("--families", default="flat,v_groove,concave_cylinder",
                    help="fingertip families, comma-separated (default flat,v_groove,concave_cylinder)")

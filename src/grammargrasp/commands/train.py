@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fingertips", help="fingertip dataset (ae3)")
     p.add_argument("--ae1", default="runs/ae1",
                    help="AE1 checkpoint or run folder, an AE3 checkpoint that holds it, or a shipped name "
-                   "(random-pairing, grasp-aware) (ae3; default runs/ae1)")
+                   "(tuned-pose, grasp-aware, random-pairing) (ae3; default runs/ae1)")
     p.add_argument("--ae2", default="runs/ae2",
                    help="AE2 checkpoint or run folder, an AE3 checkpoint that holds it, or a shipped name "
                    "(ae3; default runs/ae2)")

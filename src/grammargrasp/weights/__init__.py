@@ -1,14 +1,18 @@
 """The shipped autoencoder weights: AE3 checkpoints that hold AE1, AE2 and AE3 (docs/autoencoders.md).
 
-- ``ae3.safetensors``, the default: grasp-aware (AE2's pose path and AE3 trained on the grasp dataset,
-  with the grasp-quality head; ``grammargrasp train ae3 --grasps``, docs/grasps.md);
+- ``ae3-tuned-pose.safetensors``, name ``tuned-pose``, the default: grasp-aware, with AE2's pose path
+  shaped by grasp success during AE3's training (``train ae3 --grasps ... --tune-pose path
+  --pose-path-weight 10``; docs/grasp-aware.md, "The pose code shaped by success");
+- ``ae3.safetensors``, name ``grasp-aware``: the first grasp-aware recipe (AE2's pose path refitted to
+  the grasp dataset's poses, then frozen; AE3 and the grasp-quality head on the grasps;
+  ``grammargrasp train ae3 --grasps``, docs/grasps.md), the default until 2026-12-17;
 - ``ae3-random.safetensors``, name ``random-pairing``: AE3 on random (target, fingertip, random pose)
   pairs, the paper's pairing, kept for the ablation;
 - ``ae3-masked.safetensors``, name ``masked``: the grasp-aware recipe plus a learned mask token over
   the fingertip slots (``train ae3 --grasps ... --mask``), which ``grammargrasp design`` needs to
   propose a fingertip for a part (docs/design.md).
 
-Commands take ``--weights NAME`` for either, or a path to any AE3 checkpoint.
+Commands take ``--weights NAME`` for any of them, or a path to any AE3 checkpoint.
 """
 
 from __future__ import annotations
@@ -18,14 +22,16 @@ from pathlib import Path
 from ..errors import InputError
 
 WEIGHTS_DIR = Path(__file__).resolve().parent
-SHIPPED = WEIGHTS_DIR / "ae3.safetensors"
-NAMED = {"grasp-aware": SHIPPED, "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors",
-         "masked": WEIGHTS_DIR / "ae3-masked.safetensors",
-         "tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors"}
+NAMED = {"tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors", "grasp-aware": WEIGHTS_DIR / "ae3.safetensors",
+         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors"}
 """Shipped checkpoints by name (``--weights NAME``)."""
+DEFAULT = "tuned-pose"
+"""The name of the weights a command loads without ``--weights``."""
+SHIPPED = NAMED[DEFAULT]
+"""The default shipped checkpoint."""
 
 
-def shipped_weights(name: str = "grasp-aware") -> Path:
+def shipped_weights(name: str = DEFAULT) -> Path:
     """Path of a shipped Grammarizer checkpoint; a clear error if this install has none."""
     path = NAMED[name]
     if not path.is_file() or not path.with_suffix(".json").is_file():
@@ -48,3 +54,8 @@ def load(path: str | Path | None = None):
     from ..checkpoint import load_grammarizer
 
     return load_grammarizer(resolve(path))
+
+
+def names_help() -> str:
+    """The shipped names for a ``--weights`` help text, the default first: "tuned-pose (the default), ..."."""
+    return ", ".join(f"{n} (the default)" if n == DEFAULT else n for n in NAMED)
