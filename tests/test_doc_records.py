@@ -197,3 +197,19 @@ def test_the_tuned_pose_held_out_table_comes_from_the_committed_records():
     table = adaptation_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
                                                            "pose-knn-prior")))
     assert table in (ROOT / "docs" / "grasp-aware.md").read_text()
+
+
+def test_the_held_out_ceiling_table_comes_from_the_records_and_rules_out_the_gripper_goal_against_pose():
+    """docs/grasp-aware.md: after gripper changes `pose` needs 28.5 episodes, and no run can take fewer
+    than the window's 20, so no agent could beat it there by the paper's 35.8 %."""
+    from grammargrasp.explore import summarize
+    from grammargrasp.explore.adapt import read_records
+    from grammargrasp.report import ceiling_table
+
+    records = read_records(ROOT / "docs" / "data" / "adapt-tuned-pose" / "records.jsonl")
+    assert min(r.phase2.reached_at for r in records if r.phase2 is not None and r.phase2.reached) == 20
+    table = ceiling_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
+                                                        "pose-knn-prior")), window=20)
+    assert "| pose | gripper | 28.5 | 29.7% | **no** |" in table
+    assert table.count("**no**") == 1
+    assert table in (ROOT / "docs" / "grasp-aware.md").read_text()

@@ -51,6 +51,26 @@ def adaptation_table(summary: dict) -> str:
     return "\n".join(rows)
 
 
+def ceiling_table(summary: dict, window: int, goal: float = PAPER["rl_improvement"] / 100) -> str:
+    """Markdown: for each baseline and change kind, the largest phase-2 improvement any agent could show.
+
+    A run cannot reach the success threshold before it has run ``window`` episodes (M of eq. 28), so
+    the smallest RMST is M and the largest improvement over a baseline is ``1 - M / RMST(baseline)``.
+    Where that is below ``goal`` the goal is out of reach on those pairs, whatever the candidate does.
+    """
+    bases = list(dict.fromkeys(comp.split("_vs_")[1] for comp in summary["improvement"]))
+    rows = [f"| baseline | change | baseline phase 2 RMST | largest possible improvement (every run at M = {window}) "
+            f"| {goal * 100:.1f} % within reach |", "| --- | --- | --- | --- | --- |"]
+    for base in bases:
+        for kind, a in summary["agents"].get(base, {}).items():
+            rmst = a["phase2_rmst_episodes"]
+            top = None if rmst is None or (isinstance(rmst, float) and math.isnan(rmst)) or rmst <= 0 \
+                else 1 - window / rmst
+            rows.append(f"| {base} | {kind} | {_f(rmst)} | {_pct(top)} | "
+                        f"{'n/a' if top is None else ('yes' if top >= goal else '**no**')} |")
+    return "\n".join(rows)
+
+
 TABLE_ONE_AGENTS = ("latent-transfer", "latent")
 """The latent agents whose improvement over ``pose`` Table I's RL row shows, the first one present."""
 

@@ -73,7 +73,7 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
     from ..explore import plot_curves, plot_km, summarize
     from ..explore.survival import BASELINES
     from ..output import strict_json, write_text
-    from ..report import adaptation_table
+    from ..report import adaptation_table, ceiling_table
 
     summary = summarize(records, baselines=BASELINES if baselines is None else baselines)
     if settings is not None:
@@ -91,7 +91,10 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
                 f"{settings.get('pairs_per_kind')} pairs of each change x {settings.get('seeds')} seeds, agents "
                 f"{', '.join(settings.get('agents', []))}, window M = {settings.get('window')}, "
                 f"{settings.get('threshold')} success, cap {settings.get('budget')} episodes per phase.\n\n")
-    write_text(out / "adapt.md", f"# Adaptation experiment\n\n{head}{table}\n\n![Kaplan-Meier](km.png)\n")
+    ceiling = ("What the window allows: no run reaches the threshold before M episodes, so no agent can beat a "
+               "baseline by more than `1 - M / RMST(baseline)`:\n\n" + ceiling_table(summary, window))
+    write_text(out / "adapt.md", f"# Adaptation experiment\n\n{head}{table}\n\n{ceiling}\n\n"
+               "![Kaplan-Meier](km.png)\n")
     if json_path is not None:
         write_text(json_path, text)
     return {"summary": summary, "table": table}
