@@ -213,3 +213,22 @@ def test_the_held_out_ceiling_table_comes_from_the_records_and_rules_out_the_gri
     assert "| pose | gripper | 28.5 | 29.7% | **no** |" in table
     assert table.count("**no**") == 1
     assert table in (ROOT / "docs" / "grasp-aware.md").read_text()
+
+
+def test_the_tuned_pose_sweep_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, `explore` over every class with the tuned-pose weights: the committed records
+    regenerate sweep.md and the summary table in the doc; the pose runs are the second version's bytes."""
+    import json
+
+    from grammargrasp.sweep import summarize_sweep, sweep_markdown
+
+    data = ROOT / "docs" / "data"
+    lines = (data / "sweep-tuned" / "records.jsonl").read_text().splitlines()
+    assert len(lines) == 144
+    md = sweep_markdown(summarize_sweep([json.loads(x) for x in lines]))
+    assert md.strip() == (data / "sweep-tuned" / "sweep.md").read_text().strip()
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    assert md.split("\n\n")[0] in doc and "| latent | 72 | 0.82 | 58 | 61 |" in doc
+    pose = sorted(x for x in lines if '"space": "pose"' in x)
+    assert pose == sorted(x for x in (data / "sweep-v2" / "records.jsonl").read_text().splitlines()
+                          if '"space": "pose"' in x)
