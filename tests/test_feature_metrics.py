@@ -117,6 +117,17 @@ def test_evaluate_ae3_reports_end_to_end_feature_metrics(runs: dict) -> None:
     assert a == m  # same checkpoint, data and split -> the same figures
 
 
+@pytest.mark.parametrize("kind", ["ae1", "ae2", "ae3"])
+def test_evaluate_takes_each_models_run_folder(kind: str, runs: dict) -> None:
+    """`reproduce` passes run folders: AE2's folder has no ae1.json, which evaluate once looked for."""
+    data = runs["fingertips"] if kind == "ae2" else runs["targets"]
+    tips = runs["fingertips"] if kind == "ae3" else None
+    folder = Path(runs[kind]).parent
+    assert not (folder / "ae1.json").exists() or kind == "ae1"
+    assert evaluate_checkpoint(kind, folder, data, tips, split="test") == \
+        evaluate_checkpoint(kind, runs[kind], data, tips, split="test")
+
+
 @pytest.mark.parametrize("kind", ["ae1", "ae2"])
 def test_evaluate_ae1_ae2_from_an_ae3_checkpoint(kind: str, runs: dict, tmp_path: Path) -> None:
     """The AE3 checkpoint holds AE1 and AE2 bit for bit and the same split: the same figures as their own."""

@@ -153,12 +153,19 @@ def load_model(
     return model.eval(), side
 
 
-def load_component(path: str | Path, kind: str, grid: dict[str, int] | None = None) -> tuple[torch.nn.Module, dict]:
-    """AE1 or AE2 from its own checkpoint or from an AE3 checkpoint, which holds both. -> (model, sidecar);
-    from an AE3 checkpoint the sidecar is AE3's (its training split, its SHA-256)."""
+def component_weights(path: str | Path, kind: str) -> Path:
+    """The weights file that holds model ``kind``: a file as given; in a run folder KIND.safetensors, or
+    ae3.safetensors (an AE3 checkpoint holds AE1 and AE2) when the folder has no KIND.safetensors."""
     weights, _ = model_paths(path, kind)
     if Path(path).is_dir() and not weights.is_file():
         weights, _ = model_paths(path, "ae3")
+    return weights
+
+
+def load_component(path: str | Path, kind: str, grid: dict[str, int] | None = None) -> tuple[torch.nn.Module, dict]:
+    """AE1 or AE2 from its own checkpoint or from an AE3 checkpoint, which holds both. -> (model, sidecar);
+    from an AE3 checkpoint the sidecar is AE3's (its training split, its SHA-256)."""
+    weights = component_weights(path, kind)
     side = read_sidecar(weights)
     if side.get("kind") != "ae3" or kind == "ae3":
         return load_model(weights, kind, grid)

@@ -307,7 +307,7 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
                         batch_size: int = 256) -> dict:
     """Metrics of a saved model on a split of its dataset(s), re-made from the training config in the
     sidecar (same split seed and fractions), optionally with a PNG of inputs beside reconstructions."""
-    from .checkpoint import load_component, read_sidecar
+    from .checkpoint import component_weights, load_component, read_sidecar
     from .errors import InputError
     from .train.data import fixed_pairs, load_fingertips, load_target_extras, load_targets, paired, split_by_group
     from .weights import NAMED, resolve
@@ -316,7 +316,7 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
         raise InputError(f"split must be {', '.join(SPLITS[:-1])} or {SPLITS[-1]}, got {split!r}")
     if str(checkpoint) in NAMED:  # a shipped name: the AE3 checkpoint holds AE1 and AE2 too
         checkpoint = resolve(str(checkpoint))
-    t = read_sidecar(checkpoint).get("training", {})
+    t = read_sidecar(component_weights(checkpoint, kind)).get("training", {})  # a run folder of any model
 
     def rows(groups: np.ndarray, what: str, which: str = split) -> torch.Tensor:
         if which == "all":
