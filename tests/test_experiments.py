@@ -695,6 +695,27 @@ def test_stage_clock_keeps_the_seconds_of_a_killed_stage(tmp_path):
     assert ran == []  # done before: not run again
 
 
+@pytest.mark.slow
+def test_reproduce_runs_every_stage_end_to_end_and_resumes(tmp_path):
+    """The whole pipeline at a tiny scale of one's own: every stage runs (the evaluation once failed on
+    AE2's run folder), report.md has Table I with the default latent agent, and a rerun redoes nothing."""
+    import json
+
+    from grammargrasp.commands.reproduce import Scale, reproduce
+
+    tiny = Scale(samples=240, designs=40, epochs=(1, 1, 2), pairs=1, seeds=1, budget=20, grasp_pairs=8,
+                 grasp_candidates=8, pose_steps=50)
+    report = reproduce(tiny, tmp_path / "r", workers=1)
+    text = report.read_text()
+    times = json.loads((tmp_path / "r" / "stage_times.json").read_text())
+    assert list(times) == ["targets", "fingertips", "ae1", "ae2", "grasps", "ae3", "evaluate", "adapt"]
+    assert "# grammargrasp reproduction (custom)" in text and "| AE3 | 71.16% |" in text
+    assert "after a change, latent-transfer vs pose" in text and "| total |" in text
+    metrics = json.loads((tmp_path / "r" / "ae_metrics.json").read_text())
+    assert set(metrics) == {"ae1", "ae2", "ae3"} and 0 <= metrics["ae2"]["iou"] <= 1
+    assert reproduce(tiny, tmp_path / "r", workers=1).read_text() == text  # resumed: nothing reruns
+
+
 def test_shipped_tuned_pose_weights_are_the_documented_recipe():
     """--weights tuned-pose: grasp-aware, with the pose path tuned at round-trip weight 10, and a head."""
     from grammargrasp import weights

@@ -227,14 +227,15 @@ def plot_reconstructions(rows: list[tuple[str, np.ndarray, np.ndarray, str]], pa
     import matplotlib.pyplot as plt
 
     from .output import save_figure
+    from .plots import add_voxels
 
     fig = plt.figure(figsize=(6.4, 3.0 * len(rows)))
     for r, (label, x, prob, caption) in enumerate(rows):
         for c, (vox, name, color) in enumerate([(x > 0, "input", "tab:blue"),
                                                 (prob >= THRESHOLD, "reconstruction", "tab:orange")]):
             ax = fig.add_subplot(len(rows), 2, 2 * r + c + 1, projection="3d")
-            ax.voxels(vox, facecolors=color, edgecolor="k", linewidth=0.1)
             n = vox.shape[0]
+            add_voxels(ax, vox, (np.arange(n + 1),) * 3, color, edgecolor="k", linewidth=0.1)
             ax.set(xlim=(0, n), ylim=(0, n), zlim=(0, n), xticks=[], yticks=[], zticks=[])
             ax.set_title(f"{label} {name}", fontsize=8)
             if c == 1:

@@ -15,13 +15,61 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 from .output import save_figure  # noqa: E402
 from .voxels import Mesh  # noqa: E402
 
+LIGHT = np.array([0.3, -0.5, 0.8])
+"""Direction of the light that shades faces in the pictures (not normalised; only the order matters)."""
+
+
+def voxel_faces(occupied: np.ndarray, edges: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The outer faces of a voxel grid: ((F, 4, 3) quads, (F, 3) outward unit normals).
+
+    ``edges``: the cell edges along x, y and z (n + 1 values each). A face is kept where an occupied cell
+    meets an empty one or the grid's border, so a solid block costs its surface, not its volume.
+    """
+    occ = np.asarray(occupied, dtype=bool)
+    pad = np.pad(occ, 1)
+    quads, normals = [], []
+    for axis in range(3):
+        u, v = (d for d in range(3) if d != axis)
+        for sign in (1, -1):
+            neighbour = np.roll(pad, -sign, axis=axis)[1:-1, 1:-1, 1:-1]
+            idx = np.argwhere(occ & ~neighbour)
+            if not len(idx):
+                continue
+            lo = np.stack([np.asarray(edges[d])[idx[:, d]] for d in range(3)], 1)
+            hi = np.stack([np.asarray(edges[d])[idx[:, d] + 1] for d in range(3)], 1)
+            plane = (hi if sign > 0 else lo)[:, axis]
+            corners = []
+            for cu, cv in ((lo, lo), (hi, lo), (hi, hi), (lo, hi)):
+                c = np.empty((len(idx), 3))
+                c[:, axis], c[:, u], c[:, v] = plane, cu[:, u], cv[:, v]
+                corners.append(c)
+            quads.append(np.stack(corners, 1))
+            n = np.zeros((len(idx), 3))
+            n[:, axis] = sign
+            normals.append(n)
+    if not quads:
+        return np.zeros((0, 4, 3)), np.zeros((0, 3))
+    return np.concatenate(quads), np.concatenate(normals)
+
+
+def add_voxels(ax, occupied: np.ndarray, edges: Sequence[np.ndarray], color: str, edgecolor: str = "k",
+               linewidth: float = 0.1) -> None:
+    """Occupied cells on a 3D axis as one shaded collection of their outer faces.
+
+    It draws what ``Axes3D.voxels`` draws, but as one collection rather than one per cell: ``voxels``
+    took 140 s for six panels of nearly full 16^3 grids (2,000-odd collections each autoscaling the axes)."""
+    quads, normals = voxel_faces(occupied, edges)
+    shade = 0.45 + 0.55 * np.clip(normals @ (LIGHT / np.linalg.norm(LIGHT)), 0, 1)
+    base = np.array(matplotlib.colors.to_rgb(color))
+    ax.add_collection3d(Poly3DCollection(quads, facecolors=np.clip(shade[:, None] * base, 0, 1),
+                                         edgecolors=edgecolor, linewidths=linewidth))
+
 
 def draw_voxels(ax, voxels: np.ndarray, extent: float, color: str = "#4a90d9") -> None:
     """Occupied cells as cubes in the grid's metric frame (mm)."""
     n = voxels.shape[0]
     edges = (np.arange(n + 1) * extent / n - extent / 2) * 1000
-    x, y, z = np.meshgrid(edges, edges, edges, indexing="ij")
-    ax.voxels(x, y, z, voxels.astype(bool), facecolors=color, edgecolors="#1f3b5a", linewidth=0.2)
+    add_voxels(ax, voxels, (edges, edges, edges), color, edgecolor="#1f3b5a", linewidth=0.2)
     _frame(ax, extent)
 
 

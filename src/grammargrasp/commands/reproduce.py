@@ -35,6 +35,8 @@ class Scale:
     """(target, fingertip) pairs of the grasp dataset."""
     grasp_candidates: int
     """Candidate poses per pair."""
+    pose_steps: int = 3_000
+    """Adam steps of the refit of AE2's pose path to the grasp poses (``train ae3 --pose-steps``)."""
 
 
 SCALES = {
@@ -116,9 +118,10 @@ class StageClock:
         print(f"[{name}] {self.times[name]:.0f} s", flush=True)
 
 
-def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backend: str | None = None,
+def reproduce(scale_name: str | Scale, out: Path, seed: int = 0, workers: int = 2, backend: str | None = None,
               address: str | None = None) -> Path:
-    """Run (or resume) every stage into ``out`` and write ``out/report.md``; returns its path."""
+    """Run (or resume) every stage into ``out`` and write ``out/report.md``; returns its path.
+    ``scale_name``: a key of :data:`SCALES`, or a :class:`Scale` of one's own (named "custom")."""
     from ..adaptation import AdaptExperiment, run_adapt
     from ..commands.adapt import write_report
     from ..fingertips.data import FingertipDataConfig, generate_fingertips
@@ -129,7 +132,9 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
     from ..targets import TargetConfig, generate_targets
     from ..train import AE1Config, AE2Config, AE3Config, train_ae1, train_ae2, train_ae3
 
-    s = SCALES[scale_name]
+    s = scale_name if isinstance(scale_name, Scale) else SCALES[scale_name]
+    if isinstance(scale_name, Scale):
+        scale_name = "custom"
     out.mkdir(parents=True, exist_ok=True)
     clock = StageClock(out)
     times, stage = clock.times, clock.run
@@ -156,7 +161,8 @@ def reproduce(scale_name: str, out: Path, seed: int = 0, workers: int = 2, backe
     stage("ae3", lambda: train("ae3", train_ae3, AE3Config(data=str(targets), fingertips=str(tips),
                                                            ae1=str(runs["ae1"]), ae2=str(runs["ae2"]),
                                                            grasps=str(grasps), out=str(runs["ae3"]),
-                                                           epochs=s.epochs[2], seed=seed)))
+                                                           epochs=s.epochs[2], seed=seed,
+                                                           pose_steps=s.pose_steps)))
     metrics_file = out / "ae_metrics.json"
 
     def evaluate() -> None:

@@ -52,13 +52,13 @@ def draw_gallery(path: str | Path, designs: Sequence[Fingertip] | None = None, g
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     from ..output import save_figure
+    from ..plots import add_voxels
 
     designs = gallery_designs() if designs is None else list(designs)
     cols = 3 if voxels else 2
     fig = plt.figure(figsize=(3.7 * cols, 2.9 * len(designs)))
     h = FINGERTIP_EXTENT / grid
     edges = -FINGERTIP_EXTENT / 2 + np.arange(grid + 1) * h
-    ex, ey, ez = np.meshgrid(edges, edges, edges, indexing="ij")
     for row, tip in enumerate(designs):
         col = 3 * row if voxels else 2 * row
         bound_mm = np.abs(tip.perturbation).sum() * 1e3
@@ -68,7 +68,7 @@ def draw_gallery(path: str | Path, designs: Sequence[Fingertip] | None = None, g
             col += 1
             occ = tip.voxels(grid)
             ax = fig.add_subplot(len(designs), cols, col, projection="3d")
-            ax.voxels(ex * 1e3, ey * 1e3, ez * 1e3, occ, facecolors="tab:orange", edgecolor="k", linewidth=0.2)
+            add_voxels(ax, occ, (edges * 1e3,) * 3, "tab:orange", edgecolor="k", linewidth=0.2)
             ax.set_title(f"{tip.family}: {grid}^3 voxels ({int(occ.sum())})", fontsize=9)
             _equal_axes(ax, lo - 1, hi + 1)
             ax.view_init(elev=20, azim=-60)
