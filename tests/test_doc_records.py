@@ -232,3 +232,18 @@ def test_the_tuned_pose_sweep_tables_come_from_the_committed_records():
     pose = sorted(x for x in lines if '"space": "pose"' in x)
     assert pose == sorted(x for x in (data / "sweep-v2" / "records.jsonl").read_text().splitlines()
                           if '"space": "pose"' in x)
+
+
+def test_the_test_split_design_comparison_comes_from_the_committed_records(tmp_path):
+    """docs/design.md: the records of the test-split comparison (one part per class) rebuild compare.md
+    and the doc's table; the design beats the best family on 2 of the 24 parts."""
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data" / "design-compare-test"
+    records = read_records(data / "records.jsonl")
+    assert len(records) == 24 and len({r["class"] for r in records}) == 24
+    s = report(records, tmp_path)
+    assert (tmp_path / "compare.md").read_text() == (data / "compare.md").read_text()
+    assert s["groups"]["all"]["beats_best_family"]["value"] == 2 / 24
+    doc = (ROOT / "docs" / "design.md").read_text()
+    assert all(line in doc for line in (data / "compare.md").read_text().splitlines()[:3])
