@@ -330,6 +330,21 @@ def test_latent_noise_is_matched_to_the_pose_agents_in_pose_space():
     assert max(pos, quat) == pytest.approx(1.0, rel=1e-3)  # the tighter of the two limits binds
 
 
+def test_the_pose_agents_executed_rotation_spread_is_below_the_std_it_draws_with():
+    """latent-pose-like matches the latent rotation to what the pose agent executes, measured its way."""
+    from grammargrasp.experiments import pose_agent_quaternion_spread
+    from grammargrasp.explore.spaces import PoseSpace, PoseSpaceConfig
+
+    p0 = np.array([0.0, 0.0, 0.06, 0.0, 1.0, 0.0, 0.0])
+    space = PoseSpace(PoseSpaceConfig(start=tuple(p0)))
+    draws = space.initial_mean() + space.initial_std() * np.random.default_rng(5).standard_normal((4000, 7))
+    q = space.to_poses(draws).poses[:, 3:]
+    q = q * np.sign(q @ q[0])[:, None]
+    executed = q.std(axis=0).mean()
+    measured = pose_agent_quaternion_spread(p0, draws=4000)
+    assert measured == pytest.approx(executed, rel=0.03) and measured < 0.85 * PoseSpaceConfig().quaternion_std
+
+
 @pytest.mark.slow
 def test_adapt_killed_mid_run_resumes_to_the_same_records(files, reference, tmp_path):
     """kill -9 of `adapt --workers 2` mid-run, then the same command: the records of an uninterrupted

@@ -177,7 +177,7 @@ class TaskWorld:
             poses = self.ranked_starts(task) if spread == "learnt" else None
             self._spaces[(task, "none", spread)] = latent_space(self.grammarizer, *self.encode(task),
                                                                 self.latent_start(task), screen="none",
-                                                                spread_poses=poses)
+                                                                spread_poses=poses, pose_like=spread == "pose-like")
         if (task, screen, spread) not in self._spaces:
             plain = self._spaces[(task, "none", spread)]
             self._spaces[(task, screen, spread)] = screened_space(self.grammarizer, plain, *self.encode(task)[1:],
@@ -282,8 +282,10 @@ SCREEN_OVERSAMPLE = 4
 SCREEN_BATCHES = {"first": 1, "every": None, "none": 0}
 """Screening modes of the latent agents: batches screened at the start of each phase (None = all)."""
 
-SPREADS = ("matched", "learnt")
-"""The latent agent's initial spread: matched to the pose agent's in pose space, or learnt from the head."""
+SPREADS = ("matched", "learnt", "pose-like")
+"""The latent agent's initial spread: matched to the pose agent's in pose space (rotation against the
+quaternion std the pose agent draws with), learnt from the head, or matched with the rotation measured
+as the pose agent's own normalised draws spread (:func:`pose_agent_quaternion_spread`)."""
 
 START_PROPOSALS = 64
 """Grasp proposals on the part's exact mesh that the head ranks for the learnt start."""
@@ -371,14 +373,16 @@ def learnt_spread(grammarizer, z_t: np.ndarray, z_g: np.ndarray, poses: np.ndarr
 
 
 def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray, p0: np.ndarray,
-                 screen: str = "first", spread_poses: np.ndarray | None = None) -> LatentSpace:
+                 screen: str = "first", spread_poses: np.ndarray | None = None, pose_like: bool = False) -> LatentSpace:
     """The latent agent's space: anchored to decode to p0, with exploration matched to the pose agent's
     (or, given ``spread_poses``, the :func:`learnt_spread` of those ranked start candidates, p0 first),
     and head-screened (:data:`SCREEN_OVERSAMPLE`, ``screen`` a key of :data:`SCREEN_BATCHES`) when the
-    weights have a grasp head."""
+    weights have a grasp head. ``pose_like``: the rotation is matched to the spread of the pose agent's
+    own normalised draws at p0 (:func:`pose_agent_quaternion_spread`), not to the std it draws with."""
     z_c = pose_anchor(grammarizer, z_c, p0)
     decode, penalty = grammarizer_callables(grammarizer, z_t, z_g)
-    matched = matched_latent_std(decode, z_c)
+    matched = matched_latent_std(decode, z_c, quaternion_std=pose_agent_quaternion_spread(p0) if pose_like
+                                 else PoseSpaceConfig().quaternion_std)
     std = None if spread_poses is None else learnt_spread(grammarizer, z_t, z_g, spread_poses, matched)
     space = LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched), std=std)
     return screened_space(grammarizer, space, z_t, z_g, screen)
@@ -419,6 +423,21 @@ def pose_anchor(grammarizer, z_c: np.ndarray, p0: np.ndarray, steps: int = 300, 
         loss.backward()
         opt.step()
     return (z + delta).detach().numpy()[0].astype(np.float64)
+
+
+def pose_agent_quaternion_spread(p0: np.ndarray, quaternion_std: float = PoseSpaceConfig().quaternion_std,
+                                 draws: int = 64) -> float:
+    """The rotation spread of the pose agent's initial policy at p0, in :func:`matched_latent_std`'s measure.
+
+    The pose agent adds ``quaternion_std`` to each quaternion component and then normalises, which takes
+    the radial part out: its executed quaternions spread less than ``quaternion_std`` per component
+    (about 0.075 against 0.1 for a top-down grasp). Measured the same way as the latent agent's decoded
+    draws (unit quaternions, one hemisphere, per-component std averaged), with fixed draws."""
+    q0 = np.asarray(p0[3:], dtype=np.float64)
+    q = q0[None] / np.linalg.norm(q0) + quaternion_std * np.random.default_rng(0).standard_normal((draws, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q *= np.sign(q @ q[0])[:, None]
+    return float(q.std(axis=0).mean())
 
 
 def matched_latent_std(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarray,
@@ -511,6 +530,7 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent-transfer": lambda world: world.latent_space,
     "latent-reanchored": lambda world: world.latent_space,
     "latent-spread": lambda world: lambda task: world.latent_space(task, spread="learnt"),
+    "latent-pose-like": lambda world: lambda task: world.latent_space(task, spread="pose-like"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -530,6 +550,8 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
   new pair's space anchored on it (:meth:`TaskWorld.reanchored_latent_space`);
 - ``latent-spread``: ``latent-transfer`` whose initial spread is learnt from the head (:func:`learnt_spread`)
   rather than matched to the pose agent's: the one agent whose spread in pose space differs at the start;
+- ``latent-pose-like``: ``latent-transfer`` whose initial spread matches the rotation the pose agent
+  actually executes (:func:`pose_agent_quaternion_spread`) rather than the std it draws with;
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
@@ -550,6 +572,7 @@ TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-transfer": lambda world: world.transferred_latent_space,
     "latent-reanchored": lambda world: world.reanchored_latent_space,
     "latent-spread": lambda world: world.transferred_latent_space,
+    "latent-pose-like": lambda world: world.transferred_latent_space,
 }
 """Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
 
