@@ -247,3 +247,37 @@ def test_the_test_split_design_comparison_comes_from_the_committed_records(tmp_p
     assert s["groups"]["all"]["beats_best_family"]["value"] == 2 / 24
     doc = (ROOT / "docs" / "design.md").read_text()
     assert all(line in doc for line in (data / "compare.md").read_text().splitlines()[:3])
+
+
+def pose_like_rows() -> tuple[list[str], list[str]]:
+    """The two tables of docs/grasp-aware.md's `latent-pose-like` section, from the committed records."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+
+    data = ROOT / "docs" / "data"
+    agent_rows, imp_rows = [], []
+    for name, seed in (("1", "seed0"), ("2", "seed1")):
+        records, _ = merge_runs([data / "val-pose-like" / seed / "records.jsonl",
+                                 data / "val-tuned-pose" / seed / "records.jsonl"])
+        records = [r for r in records if r.agent in ("latent-pose-like", "latent-transfer")]
+        s = summarize(records, baselines=("latent-transfer",))
+        for agent in ("latent-transfer", "latent-pose-like"):
+            a = s["agents"][agent]
+            agent_rows.append(f"| {name} | `{agent}` | {a['all']['phase1_rmst_episodes']:.1f} | "
+                              + " / ".join(f"{a[k]['phase2_rmst_episodes']:.1f}" for k in ("all", "gripper", "target"))
+                              + f" | {a['all']['zero_shot_success']:.2f} | {a['all']['spread_mm']:.1f} mm, "
+                              f"{a['all']['spread_deg']:.1f} deg |")
+        for kind, v in s["improvement"]["latent-pose-like_vs_latent-transfer"].items():
+            cells = [f"{100 * v[ph]['value']:+.1f} % [{100 * v[ph]['ci95_low']:+.1f}, {100 * v[ph]['ci95_high']:+.1f}]"
+                     for ph in ("phase2", "phase1")]
+            imp_rows.append(f"| {name} | {kind} | {cells[0]} | {cells[1]} |")
+    return agent_rows, imp_rows
+
+
+def test_the_pose_like_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, `latent-pose-like` on the validation split: both tables rebuild from the records."""
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    agent_rows, imp_rows = pose_like_rows()
+    assert len(agent_rows) == 4 and len(imp_rows) == 6
+    for row in agent_rows + imp_rows:
+        assert row in doc, row
