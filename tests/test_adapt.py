@@ -121,3 +121,19 @@ def test_bench_adapt_smoke(tmp_path, capsys):
                 "--json", str(tmp_path / "s.json")])
     assert "improvement" in capsys.readouterr().out
     assert "agents" in json.loads((tmp_path / "s.json").read_text())
+
+
+def test_run_order_hands_out_every_latent_agents_runs_first_keeping_the_job_order():
+    from grammargrasp.adaptation import AdaptJob, WorldSpec, run_order
+    from grammargrasp.experiments import DEFAULT_AGENTS
+
+    spec = WorldSpec("t.h5", "f.h5", None)
+    pairs = [ChangePair(f"p{i}", "gripper", i, i + 1) for i in range(2)]
+    jobs = [AdaptJob(spec, i, p, s, a, "power", CFG, None) for i, p in enumerate(pairs) for s in range(2)
+            for a in (*DEFAULT_AGENTS, "latent")]
+    order = run_order(jobs)
+    assert sorted(order, key=jobs.index) == jobs  # a permutation
+    latent = [j for j in order if j.agent.startswith("latent")]
+    assert order[:len(latent)] == latent and len(latent) == 8  # latent-transfer and latent, 2 pairs x 2 seeds
+    assert [j.key for j in latent] == [j.key for j in jobs if j.agent.startswith("latent")]
+    assert [j.key for j in order[len(latent):]] == [j.key for j in jobs if not j.agent.startswith("latent")]

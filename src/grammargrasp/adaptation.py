@@ -208,6 +208,14 @@ def select_pairs(world: TaskWorld, config: AdaptExperiment, out: Path, training:
     return pairs
 
 
+def run_order(jobs: list[AdaptJob]) -> list[AdaptJob]:
+    """The order runs are handed to workers: every latent agent's runs first (they decode and take the most
+    episodes; in the held-out experiment ``latent-transfer`` averaged 14.2 s a run against 10.0-11.9 s for
+    the pose agents), so the short runs fill the end and no worker idles long while another finishes.
+    The sort is stable, so within each group the fixed job order is kept."""
+    return sorted(jobs, key=lambda j: not j.agent.startswith("latent"))
+
+
 def run_experiment(spec: WorldSpec, config: AdaptExperiment, out: Path, training: dict | None = None,
                    weights_id: str = "", backend: str = "serial", workers: int = 1, address: str | None = None,
                    progress: bool = True, episode_logs: bool = True) -> list:
@@ -240,8 +248,7 @@ def run_experiment(spec: WorldSpec, config: AdaptExperiment, out: Path, training
     log_dir = str(out / "episodes") if episode_logs else None
     jobs = [AdaptJob(spec, i, p, s, a, config.explorer, adapt, log_dir) for i, p in enumerate(pairs)
             for s in range(config.seeds) for a in config.agents]
-    # longest first (the latent agent's runs: decoding, more episodes), so no worker idles at the end
-    todo = sorted((j for j in jobs if j.key not in done), key=lambda j: j.agent != "latent")
+    todo = run_order([j for j in jobs if j.key not in done])
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=f"adapt ({backend}, {workers} worker(s))",
                unit="run", disable=not progress)
     try:
