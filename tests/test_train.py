@@ -306,10 +306,11 @@ def test_trains_on_tiny_real_datasets(tmp_path: Path) -> None:
     np.testing.assert_allclose(np.linalg.norm(pose[:, 3:], axis=1), 1.0, rtol=1e-5)
 
 
-def test_bench_train_reports_both_rates(tmp_path: Path) -> None:
+@pytest.mark.parametrize("kind", ["ae1", "ae2"])
+def test_bench_train_reports_both_rates(tmp_path: Path, kind: str) -> None:
     from grammargrasp.train import bench_train
 
-    r = bench_train("ae2", grid_n=8, batch_size=4, steps=1, rounds=1, threads=1, json_path=tmp_path / "b.json")
+    r = bench_train(kind, grid_n=8, batch_size=4, steps=1, rounds=1, threads=1, json_path=tmp_path / "b.json")
     saved = json.loads((tmp_path / "b.json").read_text())
     for key in ("loop_samples_per_s", "bare_samples_per_s", "loop_over_bare"):
         assert saved[key] == pytest.approx(r[key]) and r[key] > 0

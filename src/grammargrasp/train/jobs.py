@@ -48,11 +48,14 @@ def _splits(groups: np.ndarray, cfg: TrainConfig, what: str) -> dict[str, torch.
     return {k: torch.from_numpy(v) for k, v in s.items()}
 
 
-def target_range(data: TargetArrays, train_rows: torch.Tensor, ae1_side: dict | None = None) -> dict:
+def target_range(data: TargetArrays, train_rows: torch.Tensor, ae1_side: dict | None = None) -> dict | None:
     """The sidecar's ``training_range``: AE1's own where its sidecar has one (what the target latent saw),
-    else measured on ``train_rows`` of the target data."""
+    else measured on ``train_rows`` of the target data; None for data held only in memory (no file to
+    read the sizes from: the synthetic batches of ``bench train``)."""
     if ae1_side and ae1_side.get("training_range"):
         return ae1_side["training_range"]
+    if not Path(data.path).is_file():
+        return None
     rows = train_rows.numpy()
     return training_range(data.physical[rows].numpy(), sample_sizes(data.path)[rows], dataset_generator(data.path),
                           Path(data.path).name)
