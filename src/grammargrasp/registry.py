@@ -15,3 +15,21 @@ SPLITS = ("train", "val", "test")
 """The autoencoders' splits, in the order of their codes in the datasets."""
 EVAL_SPLITS = (*SPLITS, "all")
 """The splits a checkpoint can be scored on (:mod:`.metrics`; ``all``: the whole dataset)."""
+
+VOXEL_NORMS = ("none", "group")
+"""Normalisation after each voxel conv stage of AE1/AE2 (:mod:`.models.layers`): none (the paper's), or
+GroupNorm (one group per 8 channels)."""
+VOXEL_BLOCKS = ("plain", "residual")
+"""What each voxel stage holds beyond its conv: nothing (the paper's), or a residual unit of two convs."""
+VOXEL_DOWNSAMPLES = ("maxpool", "strided")
+"""How the voxel encoder halves the grid: MaxPool3d(2) after the conv (the paper's), or the conv at stride 2."""
+LR_SCHEDULES = ("constant", "cosine", "onecycle")
+"""Learning-rate schedules of the trainings (:func:`.train.loop.lr_at`)."""
+
+
+def check_arch(norm: str, block: str, downsample: str) -> None:
+    """A clear error (ValueError) for an unknown voxel-architecture option."""
+    for name, value, choices in (("norm", norm, VOXEL_NORMS), ("block", block, VOXEL_BLOCKS),
+                                 ("downsample", downsample, VOXEL_DOWNSAMPLES)):
+        if value not in choices:
+            raise ValueError(f"{name} {value!r} (--{name}): choose one of {', '.join(choices)}")

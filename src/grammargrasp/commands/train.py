@@ -13,6 +13,7 @@ _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_e
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from ..registry import LR_SCHEDULES, VOXEL_BLOCKS, VOXEL_DOWNSAMPLES, VOXEL_NORMS
     from ..registry import MODEL_KINDS as KINDS
 
     p = subparsers.add_parser(
@@ -47,6 +48,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "fingertip_target (implies --mask; default 0.5,0.2,0.2,0.1)")
     p.add_argument("--mask-weight", type=float, default=0.5,
                    help="weight of the masked copies' terms in the training loss (--mask; default 0.5)")
+    p.add_argument("--channels", metavar="C1,C2,C3",
+                   help="Conv3d channels of the three voxel stages (ae1, ae2; default 8,32,64)")
+    p.add_argument("--norm", choices=VOXEL_NORMS, default="none",
+                   help="normalisation after each voxel conv (ae1, ae2): none (the paper's, default) or "
+                        "group (GroupNorm)")
+    p.add_argument("--block", choices=VOXEL_BLOCKS, default="plain",
+                   help="voxel stages (ae1, ae2): plain (the paper's, default) or residual (a residual unit "
+                        "of two convs after each)")
+    p.add_argument("--downsample", choices=VOXEL_DOWNSAMPLES, default="maxpool",
+                   help="how the voxel encoder halves the grid (ae1, ae2): maxpool (the paper's, default) "
+                        "or strided (a stride-2 conv)")
+    p.add_argument("--feature-weight", type=float, default=0.0,
+                   help="extra BCE weight of the removed material's cells, the machined feature (ae1; "
+                        "default 0, every cell alike)")
+    p.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="constant",
+                   help="learning rate over the --epochs: constant (default), cosine (down to 0) or "
+                        "onecycle (a rise over 30 %% of the steps, then down); with a schedule --epochs "
+                        "may not change on --resume")
     p.add_argument("--epochs", type=int, default=50, help="maximum epochs (default 50)")
     p.add_argument("--batch-size", type=positive_int, default=256, help="samples or pairs per step (default 256)")
     p.add_argument("--latent", type=positive_int, help="latent size m_T / m_G / m_C (default 32 / 48 / 32)")
@@ -59,6 +78,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last epoch")
     p.add_argument("--json", help="write the result as JSON here")
     p.set_defaults(func=run)
+
+
+def _channels(text: str) -> tuple[int, int, int]:
+    """--channels C1,C2,C3 -> three positive ints."""
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or min(values) < 1:
+        raise InputError(f"--channels {text!r}: give three positive channel counts, e.g. 8,32,64")
+    return values  # type: ignore[return-value]
 
 
 def _schedule(args: argparse.Namespace) -> tuple[float, ...] | None:
@@ -81,12 +111,20 @@ def run(args: argparse.Namespace) -> int:
 
     common = dict(out=args.out or f"runs/{args.model}", epochs=args.epochs, batch_size=args.batch_size,
                   latent=args.latent, lr=args.lr, seed=args.seed, patience=args.patience,
-                  threads=args.threads, device=args.device)
+                  threads=args.threads, device=args.device, lr_schedule=args.lr_schedule)
+    voxel = dict(norm=args.norm, block=args.block, downsample=args.downsample,
+                 **({"channels": _channels(args.channels)} if args.channels else {}))
+    if args.model == "ae3" and (args.channels or (args.norm, args.block, args.downsample) != (
+            "none", "plain", "maxpool")):
+        raise InputError("--channels, --norm, --block and --downsample shape AE1's and AE2's voxel stages: "
+                         "give them to train ae1 / ae2 (AE3 takes those models as they are)")
+    if args.model != "ae1" and args.feature_weight:
+        raise InputError("--feature-weight weighs AE1's target voxels: give it to train ae1")
     try:
         if args.model == "ae1":
-            cfg, fn = AE1Config(data=args.data, **common), train_ae1
+            cfg, fn = AE1Config(data=args.data, feature_weight=args.feature_weight, **voxel, **common), train_ae1
         elif args.model == "ae2":
-            cfg, fn = AE2Config(data=args.data, **common), train_ae2
+            cfg, fn = AE2Config(data=args.data, **voxel, **common), train_ae2
         else:
             if not args.fingertips:
                 raise InputError("train ae3 needs --fingertips (the fingertip dataset)")

@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from ..output import config_json
+from ..registry import check_arch
 from ..targets import N_PHYSICAL  # [mass, com_x, com_y, com_z, I1, I2, I3, mu]
 from .layers import VoxelDecoder, VoxelEncoder, check_grid, mlp, quat_canonical, quat_matrix_features
 
@@ -34,9 +35,16 @@ class TargetAEConfig:
     """Width of the fully connected layer between the CNN features and z_T (and back)."""
     vector_hidden: int = 64
     """Width of the MLP that decodes the physical + environment vector from z_T."""
+    norm: str = "none"
+    """Normalisation after each voxel conv stage: "none" (the paper's) or "group" (GroupNorm)."""
+    block: str = "plain"
+    """Voxel stages: "plain" (the paper's) or "residual" (a residual unit of two convs after each)."""
+    downsample: str = "maxpool"
+    """How the voxel encoder halves the grid: "maxpool" (the paper's) or "strided" (a stride-2 conv)."""
 
     def __post_init__(self) -> None:
         check_grid(self.grid_n)
+        check_arch(self.norm, self.block, self.downsample)
         if self.latent < 1:
             raise ValueError(f"latent must be >= 1, got {self.latent}")
 
@@ -60,9 +68,16 @@ class FingertipAEConfig:
     """Width of the fully connected layer between the CNN features and F_G (and back)."""
     pose_hidden: int = 128
     """Width of the fully connected pose encoder f_FC and of the pose decoder."""
+    norm: str = "none"
+    """Normalisation after each voxel conv stage: "none" (the paper's) or "group" (GroupNorm)."""
+    block: str = "plain"
+    """Voxel stages: "plain" (the paper's) or "residual" (a residual unit of two convs after each)."""
+    downsample: str = "maxpool"
+    """How the voxel encoder halves the grid: "maxpool" (the paper's) or "strided" (a stride-2 conv)."""
 
     def __post_init__(self) -> None:
         check_grid(self.grid_n)
+        check_arch(self.norm, self.block, self.downsample)
         if not 1 <= self.pose_latent < self.latent:
             raise ValueError(f"pose_latent must be in [1, latent), got {self.pose_latent}/{self.latent}")
 
@@ -113,11 +128,11 @@ class TargetAE(nn.Module):
     def __init__(self, config: TargetAEConfig) -> None:
         super().__init__()
         self.config = c = config
-        self.encoder = VoxelEncoder(c.grid_n, c.channels)
+        self.encoder = VoxelEncoder(c.grid_n, c.channels, c.norm, c.block, c.downsample)
         self.enc_fc = nn.Linear(self.encoder.out_dim, c.hidden)
         self.to_latent = nn.Linear(c.hidden + N_PHYSICAL + N_ENVIRONMENT, c.latent)
         self.from_latent = nn.Linear(c.latent, c.hidden)
-        self.decoder = VoxelDecoder(c.grid_n, c.channels, c.hidden)
+        self.decoder = VoxelDecoder(c.grid_n, c.channels, c.hidden, c.norm, c.block)
         self.vector_head = mlp([c.latent, c.vector_hidden, N_PHYSICAL + N_ENVIRONMENT])
         _buffers(self, "vector", N_PHYSICAL + N_ENVIRONMENT)
 
@@ -159,11 +174,11 @@ class FingertipAE(nn.Module):
     def __init__(self, config: FingertipAEConfig) -> None:
         super().__init__()
         self.config = c = config
-        self.encoder = VoxelEncoder(c.grid_n, c.channels)
+        self.encoder = VoxelEncoder(c.grid_n, c.channels, c.norm, c.block, c.downsample)
         self.enc_fc = mlp([self.encoder.out_dim, c.hidden, c.shape_latent])
         self.pose_encoder = mlp([3 + 9, c.pose_hidden, c.pose_hidden, c.pose_latent])
         self.from_latent = nn.Linear(c.shape_latent, c.hidden)
-        self.decoder = VoxelDecoder(c.grid_n, c.channels, c.hidden)
+        self.decoder = VoxelDecoder(c.grid_n, c.channels, c.hidden, c.norm, c.block)
         self.pose_decoder = mlp([c.pose_latent, c.pose_hidden, c.pose_hidden, N_POSE])
         _buffers(self, "position", 3)
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from ..registry import check_arch
+
 N_POOL = 3  # three Conv3d + ReLU + MaxPool stages (paper section III-A)
 # channels-last 3D layout: about 2x faster Conv3d on CPU (oneDNN) for these small channel counts
 LAYOUT = torch.channels_last_3d
@@ -19,19 +21,48 @@ def check_grid(n: int) -> None:
         raise ValueError(f"grid_n must be a multiple of {2**N_POOL} (16 or 32), got {n}")
 
 
+def _norm(kind: str, c: int) -> list[nn.Module]:
+    if kind == "none":
+        return []
+    groups = max(1, c // 8)
+    return [nn.GroupNorm(groups if c % groups == 0 else 1, c)]
+
+
+class ResidualUnit(nn.Module):
+    """x + conv(relu(norm(conv(x)))), both convs 3x3x3 with padding 1 and the channel count kept, then ReLU."""
+
+    def __init__(self, c: int, norm: str) -> None:
+        super().__init__()
+        self.body = nn.Sequential(nn.Conv3d(c, c, 3, padding=1), *_norm(norm, c), nn.ReLU(),
+                                  nn.Conv3d(c, c, 3, padding=1), *_norm(norm, c))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.relu(x + self.body(x))
+
+
 class VoxelEncoder(nn.Module):
     """Three Conv3d(3x3x3, padding 1) + ReLU + MaxPool3d(2) stages, then flatten.
 
-    (B, n, n, n) occupancy in [0, 1] -> (B, channels[-1] * (n / 8)^3).
+    (B, n, n, n) occupancy in [0, 1] -> (B, channels[-1] * (n / 8)^3). The options (``NORMS``, ``BLOCKS``,
+    ``DOWNSAMPLES``) add a GroupNorm after each conv, a residual unit after each stage's ReLU, or halve
+    the grid by a stride-2 conv instead of the pool; at their defaults the layers, their order and their
+    parameter names are the paper's (and those of every checkpoint made before the options existed).
     """
 
-    def __init__(self, n: int, channels: tuple[int, ...]) -> None:
+    def __init__(self, n: int, channels: tuple[int, ...], norm: str = "none", block: str = "plain",
+                 downsample: str = "maxpool") -> None:
         super().__init__()
         check_grid(n)
+        check_arch(norm, block, downsample)
         layers: list[nn.Module] = []
         c_in = 1
         for c in channels:
-            layers += [nn.Conv3d(c_in, c, 3, padding=1), nn.ReLU(), nn.MaxPool3d(2)]
+            stride = 2 if downsample == "strided" else 1
+            layers += [nn.Conv3d(c_in, c, 3, stride=stride, padding=1), *_norm(norm, c), nn.ReLU()]
+            if block == "residual":
+                layers.append(ResidualUnit(c, norm))
+            if downsample == "maxpool":
+                layers.append(nn.MaxPool3d(2))
             c_in = c
         self.net = nn.Sequential(*layers)
         self.out_dim = c_in * (n // 2 ** len(channels)) ** 3
@@ -44,18 +75,23 @@ class VoxelEncoder(nn.Module):
 
 class VoxelDecoder(nn.Module):
     """The encoder inverted: Linear -> (B, C3, n/8, n/8, n/8) -> three ConvTranspose3d(2, stride 2)
-    + ReLU (each undoes one MaxPool) -> Conv3d(3x3x3) to one channel of logits (B, n, n, n)."""
+    + ReLU (each undoes one MaxPool) -> Conv3d(3x3x3) to one channel of logits (B, n, n, n).
+    ``norm`` and ``block`` add the encoder's GroupNorm and residual unit to each upsampling stage."""
 
-    def __init__(self, n: int, channels: tuple[int, ...], in_dim: int) -> None:
+    def __init__(self, n: int, channels: tuple[int, ...], in_dim: int, norm: str = "none",
+                 block: str = "plain") -> None:
         super().__init__()
         check_grid(n)
+        check_arch(norm, block, "maxpool")
         self.s = n // 2 ** len(channels)
         rev = tuple(reversed(channels))  # e.g. (64, 32, 16)
         self.c0 = rev[0]
         self.fc = nn.Linear(in_dim, rev[0] * self.s**3)
         layers: list[nn.Module] = []
         for c_in, c_out in zip(rev, rev[1:] + rev[-1:], strict=True):
-            layers += [nn.ConvTranspose3d(c_in, c_out, 2, stride=2), nn.ReLU()]
+            layers += [nn.ConvTranspose3d(c_in, c_out, 2, stride=2), *_norm(norm, c_out), nn.ReLU()]
+            if block == "residual":
+                layers.append(ResidualUnit(c_out, norm))
         layers.append(nn.Conv3d(rev[-1], 1, 3, padding=1))
         self.net = nn.Sequential(*layers)
         self.to(memory_format=LAYOUT)

@@ -14,11 +14,14 @@ from .autoencoders import FingertipAE, FusionAE, TargetAE
 Parts = dict[str, torch.Tensor]
 
 
-def voxel_loss(logits: torch.Tensor, voxels: torch.Tensor, pos_weight: float = 1.0) -> torch.Tensor:
+def voxel_loss(logits: torch.Tensor, voxels: torch.Tensor, pos_weight: float = 1.0,
+               cell_weight: torch.Tensor | None = None) -> torch.Tensor:
     """Binary cross-entropy on logits (B, n, n, n) against 0/1 occupancy; ``pos_weight`` scales the
-    occupied cells' term (class imbalance: most cells are empty)."""
+    occupied cells' term (class imbalance: most cells are empty); ``cell_weight`` (B, n, n, n), where
+    given, multiplies each cell's term (the feature weighting of AE1)."""
     w = torch.tensor(pos_weight, dtype=logits.dtype, device=logits.device)
-    return F.binary_cross_entropy_with_logits(logits, voxels.to(logits.dtype), pos_weight=w)
+    weight = None if cell_weight is None else cell_weight.to(logits.dtype)
+    return F.binary_cross_entropy_with_logits(logits, voxels.to(logits.dtype), weight=weight, pos_weight=w)
 
 
 def pose_loss(raw: torch.Tensor, pose_n: torch.Tensor) -> torch.Tensor:
@@ -34,12 +37,16 @@ def pose_loss(raw: torch.Tensor, pose_n: torch.Tensor) -> torch.Tensor:
 
 
 def ae1_loss(model: TargetAE, voxels: torch.Tensor, physical: torch.Tensor, environment: torch.Tensor, *,
-             vector_weight: float = 1.0, pos_weight: float = 1.0) -> tuple[torch.Tensor, Parts]:
-    """L = BCE(X, X^) + vector_weight * MSE(v, v^) on the standardised [physical, environment] vector."""
+             vector_weight: float = 1.0, pos_weight: float = 1.0,
+             removed: torch.Tensor | None = None, feature_weight: float = 0.0) -> tuple[torch.Tensor, Parts]:
+    """L = BCE(X, X^) + vector_weight * MSE(v, v^) on the standardised [physical, environment] vector.
+    With ``removed`` (B, n, n, n) 0/1, the cells of each sample's removed material (stock minus part), and
+    ``feature_weight`` w > 0, those cells' BCE terms weigh 1 + w (the feature-weighted reconstruction)."""
     voxels = voxels.to(torch.float32)  # (B, n, n, n), converted once for encoder and loss
     z = model.encode(voxels, physical, environment)  # (B, m_T)
     logits, v_hat = model.decode_parts(z)
-    l_vox = voxel_loss(logits, voxels, pos_weight)
+    weight = None if removed is None or feature_weight == 0 else 1.0 + feature_weight * removed.to(torch.float32)
+    l_vox = voxel_loss(logits, voxels, pos_weight, weight)
     l_vec = (v_hat - model.normalise_vector(physical, environment)).square().mean()
     return l_vox + vector_weight * l_vec, {"voxel": l_vox, "vector": l_vec}
 

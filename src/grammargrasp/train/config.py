@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..output import config_json
+from ..registry import LR_SCHEDULES, check_arch
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -36,11 +37,19 @@ class TrainConfig:
     """torch intra-op threads; None leaves torch's default."""
     device: str = "cpu"
     """torch device ("cpu", "cuda")."""
+    lr_schedule: str = "constant"
+    """Learning rate over the run's ``epochs`` x steps (:func:`.loop.lr_at`): "constant" (``lr`` throughout),
+    "cosine" (from ``lr`` down to 0) or "onecycle" (up from ``lr``/25 over the first 30 % of steps, then
+    down to ``lr``/25e4). A function of the step alone, so a resumed run keeps it; ``--epochs`` then
+    fixes the schedule and may not change on resume."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "patience"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule {self.lr_schedule!r} (--lr-schedule): choose one of "
+                             f"{', '.join(LR_SCHEDULES)}")
         if not (self.lr > 0):
             raise ValueError(f"lr must be > 0, got {self.lr}")
         if not (0 < self.val_fraction and 0 <= self.test_fraction and self.val_fraction + self.test_fraction < 1):
@@ -64,6 +73,22 @@ class AE1Config(TrainConfig):
     """Weight of the standardised physical + environment reconstruction term."""
     pos_weight: float | None = None
     """BCE weight of occupied voxels; None = sqrt(empty / occupied) on the training split."""
+    norm: str = "none"
+    """GroupNorm after each voxel conv stage ("group") or none ("none", the paper's)."""
+    block: str = "plain"
+    """Voxel stages "plain" (the paper's) or "residual" (a residual unit after each)."""
+    downsample: str = "maxpool"
+    """The encoder halves the grid by "maxpool" (the paper's) or a "strided" conv."""
+    feature_weight: float = 0.0
+    """Extra BCE weight of the removed material's cells (inside the sample's stock, empty in the part: the
+    machined feature), so the feature costs more than the stock when it is lost. 0: every cell alike
+    (the paper's loss). Needs the stock a generated dataset stores; samples without one get no extra."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_arch(self.norm, self.block, self.downsample)
+        if not self.feature_weight >= 0:
+            raise ValueError(f"feature_weight (--feature-weight) must be >= 0, got {self.feature_weight}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,6 +107,16 @@ class AE2Config(TrainConfig):
     """Weight of the pose term of eq. (7)."""
     pos_weight: float | None = None
     """BCE weight of occupied voxels; None = sqrt(empty / occupied) on the training split."""
+    norm: str = "none"
+    """GroupNorm after each voxel conv stage ("group") or none ("none", the paper's)."""
+    block: str = "plain"
+    """Voxel stages "plain" (the paper's) or "residual" (a residual unit after each)."""
+    downsample: str = "maxpool"
+    """The encoder halves the grid by "maxpool" (the paper's) or a "strided" conv."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_arch(self.norm, self.block, self.downsample)
 
 
 TUNE_POSE = ("none", "encoder", "path")

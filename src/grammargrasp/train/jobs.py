@@ -61,19 +61,45 @@ def target_range(data: TargetArrays, train_rows: torch.Tensor, ae1_side: dict | 
                           Path(data.path).name)
 
 
+def removed_material(data: TargetArrays, chunk: int = 4096) -> torch.Tensor:
+    """(S, n, n, n) uint8: each sample's removed material, the cells of its exact stock that its part leaves
+    empty (the machined feature, :func:`..feature_metrics.stock_voxels`); all 0 for a sample whose
+    dataset stores no stock (an imported mesh). A clear error when no sample has a stock."""
+    from ..feature_metrics import stock_voxels
+    from .data import load_target_extras
+
+    ex = load_target_extras(data.path)
+    has = ex.has_stock
+    if len(has) != len(data) or not has.any():
+        raise InputError(f"{data.path}: no sample stores its stock, so the feature weighting (--feature-weight) "
+                         "has no feature to weigh; train without it, or on a dataset of `data targets`")
+    out = torch.zeros(data.voxels.shape, dtype=torch.uint8)
+    rows = np.flatnonzero(has)
+    for i in range(0, len(rows), chunk):
+        k = rows[i : i + chunk]
+        stock = torch.from_numpy(stock_voxels(ex.stock_edge[k], ex.rotation[k], ex.scale[k], ex.translation[k],
+                                              data.grid_n, ex.extent))
+        out[torch.from_numpy(k)] = (stock & (data.voxels[torch.from_numpy(k)] == 0)).to(torch.uint8)
+    return out
+
+
 def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torch.Generator) -> Job:
     sp = _splits(data.part_index, cfg, "parts")
     tr, va = sp["train"], sp["val"]
     model = fresh_model(TargetAEConfig(grid_n=data.grid_n, latent=cfg.latent or 32, channels=cfg.channels,
-                                       hidden=cfg.hidden), g_init)
+                                       hidden=cfg.hidden, norm=cfg.norm, block=cfg.block,
+                                       downsample=cfg.downsample), g_init)
     mean, std = standardiser(torch.cat([data.physical[tr], data.environment[tr]], dim=1))
     model.set_normalisation(mean, std)
     model.to(dev)
     pw = _pos_weight(cfg.pos_weight, data.voxels, tr)
+    removed = removed_material(data) if cfg.feature_weight > 0 else None
 
     def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
         v, p, e = (a[rows].to(dev, non_blocking=True) for a in (data.voxels, data.physical, data.environment))
-        return ae1_loss(model, v, p, e, vector_weight=cfg.vector_weight, pos_weight=pw)
+        r = None if removed is None else removed[rows].to(dev, non_blocking=True)
+        return ae1_loss(model, v, p, e, vector_weight=cfg.vector_weight, pos_weight=pw, removed=r,
+                        feature_weight=cfg.feature_weight)
 
     return Job("ae1", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
                 {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist()},
@@ -86,7 +112,8 @@ def _ae2_job(cfg: AE2Config, data: FingertipArrays, dev: torch.device, g_init: t
     sp = _splits(data.design_index, cfg, "designs")
     tr, va = sp["train"], sp["val"]
     model = fresh_model(FingertipAEConfig(grid_n=data.grid_n, latent=cfg.latent or 48, pose_latent=cfg.pose_latent,
-                                          channels=cfg.channels, hidden=cfg.hidden), g_init)
+                                          channels=cfg.channels, hidden=cfg.hidden, norm=cfg.norm,
+                                          block=cfg.block, downsample=cfg.downsample), g_init)
     mean, std = standardiser(data.pose[tr, :3])
     model.set_normalisation(mean, std)
     model.to(dev)

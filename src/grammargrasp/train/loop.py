@@ -65,13 +65,35 @@ def setup(cfg: TrainConfig) -> torch.device:
         raise InputError(f"device {cfg.device!r}: {exc}") from None
 
 
+def lr_at(schedule: str, lr: float, step: int, total: int) -> float:
+    """The learning rate of optimiser step ``step`` (0-based) of ``total``: "constant" ``lr``; "cosine" from
+    ``lr`` to 0 along half a cosine; "onecycle" a linear rise from ``lr``/25 to ``lr`` over the first 30 %
+    of the steps, then half a cosine down to ``lr``/25e4 (the shape of PyTorch's OneCycleLR defaults)."""
+    if schedule == "constant":
+        return lr
+    t = min(max(step, 0), total) / max(total, 1)
+    if schedule == "cosine":
+        return lr * 0.5 * (1.0 + math.cos(math.pi * t))
+    if schedule == "onecycle":
+        lo, end, rise = lr / 25.0, lr / 25e4, 0.3
+        if t < rise:
+            return lo + (lr - lo) * t / rise
+        return end + (lr - end) * 0.5 * (1.0 + math.cos(math.pi * (t - rise) / (1.0 - rise)))
+    raise ValueError(f"unknown lr schedule {schedule!r}")
+
+
 def train_epoch(job: Job, opt: torch.optim.Optimizer, order: torch.Tensor, batch_size: int,
-                desc: str = "") -> tuple[float, dict[str, float]]:
-    """One pass over ``order`` in batches; -> mean loss and mean loss parts (sample-weighted)."""
+                desc: str = "", lr_of_step: Callable[[int], float] | None = None,
+                step0: int = 0) -> tuple[float, dict[str, float]]:
+    """One pass over ``order`` in batches; -> mean loss and mean loss parts (sample-weighted). With
+    ``lr_of_step``, each step ``step0 + k`` first sets the optimiser's learning rate to ``lr_of_step(step0 + k)``."""
     job.trainable.train()
     total, parts_sum, n = 0.0, {}, 0
     bar = tqdm(range(0, len(order), batch_size), desc=desc, leave=False, disable=None)
-    for i in bar:
+    for k, i in enumerate(bar):
+        if lr_of_step is not None:
+            for group in opt.param_groups:
+                group["lr"] = lr_of_step(step0 + k)
         items = order[i : i + batch_size]
         loss, parts = job.loss(items)
         opt.zero_grad(set_to_none=True)
@@ -124,7 +146,10 @@ def _truncate_log(path: Path, last_epoch: int) -> None:
 
 
 def _comparable(cfg: TrainConfig) -> dict:
-    return {k: v for k, v in cfg.to_json().items() if k not in ("epochs", "patience", "threads", "device", "out")}
+    """The config fields a resumed run must keep: all but where it runs and when it stops (``epochs``
+    stays when the learning rate follows a schedule, since the schedule spans ``epochs``)."""
+    free = ("patience", "threads", "device", "out") + (("epochs",) if cfg.lr_schedule == "constant" else ())
+    return {k: v for k, v in cfg.to_json().items() if k not in free}
 
 
 def _same_config(saved: dict | None, cfg: TrainConfig) -> bool:
@@ -158,15 +183,16 @@ def fit(job: Job, cfg: TrainConfig, g_order: torch.Generator, rng: np.random.Gen
     out.mkdir(parents=True, exist_ok=True)
     state_path, log_path, weights = out / STATE_FILE, out / LOG_FILE, out / f"{job.kind}.safetensors"
     opt = torch.optim.Adam(job.trainable.parameters(), lr=cfg.lr)
-    epoch, best, best_epoch, bad = 0, math.inf, 0, 0
+    epoch, best, best_epoch, bad, step = 0, math.inf, 0, 0, 0
     if state_path.exists():
         if not resume:
             raise InputError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
         st = ckpt.load_training_state(state_path, job.trainable, opt, g_order, rng)
         if st.get("kind") != job.kind or not _same_config(st.get("config"), cfg):
             raise InputError(f"{state_path}: saved with another configuration; only --epochs/--patience "
-                             "may change on --resume")
+                             "may change on --resume (only --patience with an --lr-schedule)")
         epoch, best, best_epoch, bad = st["epoch"], st["best_val_loss"], st["best_epoch"], st["bad_epochs"]
+        step = st.get("step", 0)  # runs saved before schedules existed: a constant rate needs no step
         _truncate_log(log_path, epoch)
         log.info("resuming %s from epoch %d", job.kind, epoch)
     elif resume:
@@ -180,7 +206,12 @@ def fit(job: Job, cfg: TrainConfig, g_order: torch.Generator, rng: np.random.Gen
         epoch += 1
         t0 = time.perf_counter()
         order = job.draw(g_order, rng)
-        tr_loss, tr_parts = train_epoch(job, opt, order, cfg.batch_size, desc=f"{job.kind} epoch {epoch}")
+        per_epoch = math.ceil(len(order) / cfg.batch_size)
+        schedule = None if cfg.lr_schedule == "constant" else (
+            lambda k, total=cfg.epochs * per_epoch: lr_at(cfg.lr_schedule, cfg.lr, k, total))
+        tr_loss, tr_parts = train_epoch(job, opt, order, cfg.batch_size, desc=f"{job.kind} epoch {epoch}",
+                                        lr_of_step=schedule, step0=step)
+        step += per_epoch
         va_loss, va_parts = validate(job, cfg.batch_size)
         dt = time.perf_counter() - t0
         if va_loss < best:
@@ -194,7 +225,7 @@ def fit(job: Job, cfg: TrainConfig, g_order: torch.Generator, rng: np.random.Gen
                                "seconds": round(dt, 3), "samples_per_s": round(len(order) / dt, 1)})
         ckpt.save_training_state(state_path, job.trainable, opt, g_order, rng, {
             "kind": job.kind, "config": _comparable(cfg), "epoch": epoch, "best_val_loss": best,
-            "best_epoch": best_epoch, "bad_epochs": bad})
+            "best_epoch": best_epoch, "bad_epochs": bad, "step": step})
         log.info("%s epoch %d: train %.5f val %.5f (%.1fs)", job.kind, epoch, tr_loss, va_loss, dt)
         if tb is not None:
             tb.add_scalars("loss", {"train": tr_loss, "val": va_loss}, epoch)
