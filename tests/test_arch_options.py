@@ -16,6 +16,7 @@ import torch
 import torch.nn.functional as F
 from safetensors import safe_open
 from safetensors.torch import load_file
+from test_train import TINY, write_fingertips, write_targets
 
 from grammargrasp import checkpoint as ckpt
 from grammargrasp.commands import train as train_cmd
@@ -27,8 +28,6 @@ from grammargrasp.train import AE1Config, AE2Config, load_targets, train_ae1, tr
 from grammargrasp.train.data import load_target_extras
 from grammargrasp.train.jobs import removed_material
 from grammargrasp.train.loop import lr_at
-
-from test_train import TINY, write_fingertips, write_targets
 
 torch.set_num_threads(1)
 

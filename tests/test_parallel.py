@@ -193,3 +193,19 @@ def test_bench_pass_order_balances_drift():
     order = pass_order(2)
     drift = [sum(k for k, w in enumerate(order) if w == n) for n in (1, 2)]  # pass index stands for time
     assert drift[0] == drift[1]
+
+
+def test_bench_figures_split_the_speedup_into_busy_share_and_run_slowdown(tmp_path):
+    """pass_figures by hand: 10 runs; 1 worker: passes of 100 and 110 s whose runs took 95 and 104 s; 2 workers:
+    60 and 62 s whose runs took 110 and 114 s."""
+    from grammargrasp.commands.bench_experiments import pass_figures, run_seconds
+
+    f = pass_figures(10, {1: [100.0, 110.0], 2: [60.0, 62.0]}, {1: [95.0, 104.0], 2: [110.0, 114.0]})
+    assert f["speedup_2_processes"] == round(210 / 122, 3)
+    assert f["w1_busy_share"] == round(199 / 210, 3) and f["w2_busy_share"] == round(224 / 244, 3)
+    assert f["run_seconds_2_over_1"] == round(224 / 199, 3)
+    assert f["w1_runs_per_s"] == round(20 / 210, 3) and f["w2_seconds"] == 61.0
+    (tmp_path / "timings.jsonl").write_text(
+        '{"phase1": {"wall_time_s": 1.5}, "phase2": {"wall_time_s": 2.0}}\n'
+        '{"phase1": {"wall_time_s": 4.0}, "phase2": {"wall_time_s": 0.25}}\n')
+    assert run_seconds(tmp_path / "records.jsonl") == 7.75

@@ -10,11 +10,18 @@ parallel pass credits or charges the drift to the speedup. With ``--repeats R`` 
 run in the balanced order 1, 2, 2, 1, 1, 2, ... (each pair of repeats is A B B A), which cancels a
 drift that is linear in time; the speedup is the ratio of the summed seconds, and every pass's seconds
 are in the JSON.
+
+Where a speedup short of 2 comes from, the JSON says too (:func:`pass_figures`): the seconds the runs
+themselves took (summed from timings.jsonl), the workers' busy share of each pass (the rest is start-up,
+scheduling and the idle tail), and how much longer the same runs take when two run at once than when
+one runs alone (``run_seconds_2_over_1``: the machine's own cost of running two, caches, memory and
+the host, which no scheduling removes).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import tempfile
 import time
@@ -39,6 +46,33 @@ def pass_order(repeats: int) -> list[int]:
     block = [1, 2, 2, 1]
     order = block * (repeats // 2)
     return order + ([1, 2] if repeats % 2 else [])
+
+
+def run_seconds(records_file: Path) -> float:
+    """Seconds the runs of an adapt folder took, both phases, summed from its timings.jsonl."""
+    from ..explore.adapt import timings_path
+
+    total = 0.0
+    for line in timings_path(records_file).read_text().splitlines():
+        t = json.loads(line)
+        total += t["phase1"]["wall_time_s"] + t["phase2"]["wall_time_s"]
+    return total
+
+
+def pass_figures(runs: int, seconds: dict[int, list[float]], run_secs: dict[int, list[float]]) -> dict:
+    """The bench's figures from each pass's wall seconds and summed run seconds, by worker count (1, 2):
+    runs/s, the speedup (ratio of the summed wall seconds), each worker count's busy share (run seconds
+    over workers x wall seconds) and the ratio of the runs' own seconds on 2 workers to 1."""
+    out: dict = {}
+    for w in (1, 2):
+        out[f"w{w}_pass_seconds"] = seconds[w]
+        out[f"w{w}_seconds"] = round(sum(seconds[w]) / len(seconds[w]), 2)
+        out[f"w{w}_runs_per_s"] = round(runs * len(seconds[w]) / sum(seconds[w]), 3)
+        out[f"w{w}_run_seconds"] = [round(v, 2) for v in run_secs[w]]
+        out[f"w{w}_busy_share"] = round(sum(run_secs[w]) / (w * sum(seconds[w])), 3)
+    out["speedup_2_processes"] = round(sum(seconds[1]) / sum(seconds[2]), 3)
+    out["run_seconds_2_over_1"] = round(sum(run_secs[2]) / sum(run_secs[1]), 3)
+    return out
 
 
 def bench_experiments(pairs: int = 3, seeds: int = 2, budget: int = 100, weights: str | None = None,
@@ -68,6 +102,7 @@ def bench_experiments(pairs: int = 3, seeds: int = 2, budget: int = 100, weights
                         "runs": 2 * pairs * seeds * len(config.agents)}
         records: list[bytes] = []
         seconds: dict[int, list[float]] = {1: [], 2: []}
+        run_secs: dict[int, list[float]] = {1: [], 2: []}
         for k, workers in enumerate(pass_order(repeats)):
             out = d / f"pass{k}-w{workers}"
             out.mkdir()
@@ -79,14 +114,10 @@ def bench_experiments(pairs: int = 3, seeds: int = 2, budget: int = 100, weights
                            episode_logs=False)
             seconds[workers].append(round(time.perf_counter() - t0, 2))
             records.append((out / "records.jsonl").read_bytes())
+            run_secs[workers].append(run_seconds(out / "records.jsonl"))
         result["repeats"] = repeats
         result["pass_order"] = pass_order(repeats)
-        for workers in (1, 2):
-            total = sum(seconds[workers])
-            result[f"w{workers}_pass_seconds"] = seconds[workers]
-            result[f"w{workers}_seconds"] = round(total / repeats, 2)
-            result[f"w{workers}_runs_per_s"] = round(result["runs"] * repeats / total, 3)
-        result["speedup_2_processes"] = round(sum(seconds[1]) / sum(seconds[2]), 3)
+        result.update(pass_figures(result["runs"], seconds, run_secs))
         result["records_identical"] = all(r == records[0] for r in records)
     return result
 
@@ -100,7 +131,9 @@ def _run(args: argparse.Namespace) -> int:
               **bench_experiments(args.pairs, args.seeds, args.budget, args.weights, args.repeats)}
     print(f"{result['runs']} adapt runs x {args.repeats} repeat(s) (passes {result['pass_order']}): "
           f"1 process {result['w1_runs_per_s']:.3f} runs/s, 2 processes "
-          f"{result['w2_runs_per_s']:.3f} runs/s, speedup x{result['speedup_2_processes']:.2f}; "
+          f"{result['w2_runs_per_s']:.3f} runs/s, speedup x{result['speedup_2_processes']:.2f} (workers busy "
+          f"{result['w2_busy_share']:.0%} of the 2-process passes; the same runs took "
+          f"x{result['run_seconds_2_over_1']:.2f} their 1-process seconds); "
           f"records identical: {result['records_identical']}")
     write_json(args.out, result)
     print(f"wrote {args.out}")
