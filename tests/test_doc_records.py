@@ -281,3 +281,19 @@ def test_the_pose_like_tables_come_from_the_committed_records():
     assert len(agent_rows) == 4 and len(imp_rows) == 6
     for row in agent_rows + imp_rows:
         assert row in doc, row
+
+
+def test_the_ae1_ablation_table_comes_from_the_committed_runs():
+    """docs/autoencoders.md, "Ablation": the table is regenerated from each variant's committed log.csv,
+    train.json and eval.json, in the manifest's order, with the paper's architecture first."""
+    import json
+
+    from grammargrasp.report import ablation_table
+
+    folder = ROOT / "docs" / "data" / "ablation-ae1"
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["variants"][0] == {"name": "base", "flags": ""} and len(manifest["variants"]) >= 5
+    table = ablation_table(folder)
+    assert table in (ROOT / "docs" / "autoencoders.md").read_text()
+    for v in manifest["variants"]:  # every variant was scored on the same 2,400 held-out samples
+        assert json.loads((folder / v["name"] / "eval.json").read_text())["n_samples"] == 2400

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 PAPER = {"ae1_accuracy": 90.52, "ae2_accuracy": 85.23, "ae3_accuracy": 71.16, "rl_improvement": 35.8}
 
@@ -94,4 +95,33 @@ def table_one(ae: dict, summary: dict | None) -> str:
             f"[{_pct(imp.get('ci95_low'))}, {_pct(imp.get('ci95_high'))}] | "
             f"{imp.get('pairs', 0)} change pairs | restricted mean episodes to 80% after a change, {agent} vs pose "
             "(positive: faster) |"]
+    return "\n".join(rows)
+
+
+def ablation_table(folder: str | Path) -> str:
+    """Markdown: one row per variant of an autoencoder ablation kept in ``folder``.
+
+    ``folder/manifest.json`` lists the variants in order (``{"variants": [{"name", "flags"}, ...],
+    "data", "epochs"}``); each variant's folder holds what its two commands wrote: ``log.csv`` of
+    `train ae1` (its ``seconds`` column gives the training time), ``train.json`` (its ``--json``) and
+    ``eval.json`` (`evaluate ae1 --split test --json`)."""
+    import csv
+    import json
+
+    root = Path(folder)
+    manifest = json.loads((root / "manifest.json").read_text())
+    rows = ["| variant | flags | best epoch / run | training, min | test IoU | above box fill | feature IoU "
+            "| probe accuracy | mass error | COM error |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for v in manifest["variants"]:
+        d = root / v["name"]
+        train = json.loads((d / "train.json").read_text())
+        ev = json.loads((d / "eval.json").read_text())
+        with open(d / "log.csv", newline="") as f:
+            minutes = sum(float(r["seconds"]) for r in csv.DictReader(f)) / 60
+        flags = f"`{v['flags']}`" if v["flags"] else "(the paper's)"
+        rows.append(f"| {v['name']} | {flags} | {train['best_epoch']} / {train['epochs_run']} | {minutes:.1f} "
+                    f"| {ev['iou']:.3f} | {ev['iou_above_bbox_fill']:+.3f} | {ev['feature_iou']:.3f} "
+                    f"| {ev['probe_class_accuracy']:.3f} | {100 * ev['mass_rel_error']:.1f} % "
+                    f"| {ev['com_error_mm']:.2f} mm |")
     return "\n".join(rows)
