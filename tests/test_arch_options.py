@@ -1,5 +1,6 @@
 """The autoencoder ablation options of issue 10: voxel-stage normalisation, residual units, strided
-downsampling, channel widths, learning-rate schedules and the feature-weighted reconstruction. At their
+downsampling, channel widths, learning-rate schedules, the feature-weighted reconstruction and the class
+term. At their
 defaults the models are the paper's, layer for layer; each option builds, trains, saves and reloads;
 a scheduled run resumes bit-identically."""
 
@@ -22,11 +23,12 @@ from grammargrasp import checkpoint as ckpt
 from grammargrasp.commands import train as train_cmd
 from grammargrasp.errors import InputError
 from grammargrasp.feature_metrics import stock_voxels
+from grammargrasp.metrics import evaluate_checkpoint
 from grammargrasp.models import TargetAE, TargetAEConfig, ae1_loss
 from grammargrasp.models.layers import VoxelDecoder, VoxelEncoder
 from grammargrasp.train import AE1Config, AE2Config, load_targets, train_ae1, train_ae2
 from grammargrasp.train.data import load_target_extras
-from grammargrasp.train.jobs import removed_material
+from grammargrasp.train.jobs import class_labels, removed_material
 from grammargrasp.train.loop import lr_at
 
 torch.set_num_threads(1)
@@ -193,6 +195,67 @@ def test_feature_weighted_training_runs_and_records_its_weight(data: dict[str, P
     assert side["training"]["feature_weight"] == 4.0 and np.isfinite(r.best_val_loss)
 
 
+def test_class_term_by_hand_leaves_unknown_labels_out() -> None:
+    torch.manual_seed(0)
+    model = TargetAE(TargetAEConfig(grid_n=8, channels=(2, 2, 2), hidden=8, latent=4, classes=24))
+    vox = (torch.rand(3, 8, 8, 8) > 0.5).to(torch.uint8)
+    p, e = torch.rand(3, 8), torch.rand(3, 3)
+    labels = torch.tensor([5, -1, 17])
+    plain, _ = ae1_loss(model, vox, p, e)
+    total, parts = ae1_loss(model, vox, p, e, labels=labels, class_weight=0.5)
+    z = model.encode(vox.float(), p, e)
+    by_hand = F.cross_entropy(model.class_head(z[[0, 2]]), torch.tensor([5, 17]))
+    torch.testing.assert_close(parts["class"], by_hand)
+    torch.testing.assert_close(total, plain + 0.5 * by_hand)
+    assert "class" not in ae1_loss(model, vox, p, e, labels=labels, class_weight=0.0)[1]
+    with pytest.raises(ValueError, match="no class head"):
+        TargetAE(TargetAEConfig(grid_n=8, channels=(2, 2, 2), hidden=8, latent=4)).class_logits(z)
+
+
+def test_the_class_term_makes_the_class_linear_in_z() -> None:
+    # 12 random shapes with 12 different labels: only the class term ties a label to a latent, and 300 Adam
+    # steps on it fit every one; without the term the head is never trained and stays near chance.
+    torch.manual_seed(0)
+    vox = (torch.rand(12, 8, 8, 8) > 0.5).to(torch.uint8)
+    p, e, labels = torch.rand(12, 8), torch.rand(12, 3), torch.arange(12) * 2
+    accuracy = {}
+    for w in (0.0, 1.0):
+        torch.manual_seed(1)
+        model = TargetAE(TargetAEConfig(grid_n=8, channels=(2, 4, 4), hidden=16, latent=8, classes=24))
+        opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+        for _ in range(300):
+            opt.zero_grad()
+            ae1_loss(model, vox, p, e, labels=labels, class_weight=w)[0].backward()
+            opt.step()
+        with torch.no_grad():
+            pred = model.class_logits(model.encode(vox.float(), p, e)).argmax(1)
+        accuracy[w] = float((pred == labels).float().mean())
+    assert accuracy[1.0] == 1.0 and accuracy[0.0] <= 0.25
+
+
+def test_a_dataset_without_labels_is_refused_for_the_class_term(tmp_path: Path) -> None:
+    path = write_targets(tmp_path / "t.h5", drop="samples/label")
+    with pytest.raises(InputError, match="--class-weight"):
+        class_labels(load_targets(path))
+    with pytest.raises(ValueError, match="class_weight"):
+        AE1Config(data="x", class_weight=-0.5)
+
+
+def test_class_weighted_training_ships_its_head_and_evaluate_scores_it(data: dict[str, Path],
+                                                                        tmp_path: Path) -> None:
+    r = train_ae1(AE1Config(data=str(data["targets"]), out=str(tmp_path / "cw"), epochs=1, latent=6,
+                            class_weight=1.0, test_fraction=0.2, **TINY))
+    model, side = ckpt.load_model(r.checkpoint, "ae1")
+    assert side["training"]["class_weight"] == 1.0 and model.config.classes == 24
+    assert side["architecture"]["classes"] == 24
+    m = evaluate_checkpoint("ae1", r.checkpoint, data["targets"])
+    assert 0.0 <= m["class_head_accuracy"] <= 1.0 and "probe_class_accuracy" in m
+    plain = train_ae1(AE1Config(data=str(data["targets"]), out=str(tmp_path / "p"), epochs=1, latent=6,
+                                test_fraction=0.2, **TINY))
+    assert ckpt.load_model(plain.checkpoint, "ae1")[0].config.classes == 0
+    assert "class_head_accuracy" not in evaluate_checkpoint("ae1", plain.checkpoint, data["targets"])
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser()
     train_cmd.register(parser.add_subparsers())
@@ -203,6 +266,7 @@ def _parser() -> argparse.ArgumentParser:
     (["train", "ae1", "--data", "t.h5", "--channels", "8,32"], "--channels '8,32': give three"),
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--norm", "group"], "give them to train ae1 / ae2"),
     (["train", "ae2", "--data", "f.h5", "--feature-weight", "2"], "give it to train ae1"),
+    (["train", "ae2", "--data", "f.h5", "--class-weight", "1"], "class head on AE1's z_T"),
 ])
 def test_train_cli_refuses_misplaced_options(argv: list[str], message: str) -> None:
     args = _parser().parse_args(argv)
@@ -214,9 +278,10 @@ def test_train_cli_passes_the_options_through(data: dict[str, Path], tmp_path: P
     args = _parser().parse_args(["train", "ae1", "--data", str(data["targets"]), "--epochs", "1", "--batch-size", "8",
                                  "--latent", "6", "--threads", "1", "--channels", "2,4,4", "--norm", "group",
                                  "--block", "residual", "--downsample", "strided", "--feature-weight", "1.5",
-                                 "--lr-schedule", "onecycle", "--out", str(tmp_path / "r")])
+                                 "--class-weight", "0.25", "--lr-schedule", "onecycle", "--out", str(tmp_path / "r")])
     assert args.func(args) == 0
     _, side = ckpt.load_model(tmp_path / "r" / "ae1.safetensors", "ae1")
     t = side["training"]
     assert (t["channels"], t["norm"], t["block"], t["downsample"], t["feature_weight"], t["lr_schedule"]) == (
         [2, 4, 4], "group", "residual", "strided", 1.5, "onecycle")
+    assert t["class_weight"] == 0.25

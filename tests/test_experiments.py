@@ -740,3 +740,23 @@ def test_shipped_tuned_pose_weights_are_the_documented_recipe():
     assert g.grasp_aware
     t = read_sidecar(weights.resolve("tuned-pose"), "ae3")["training"]
     assert t["grasps"] and t["tune_pose"] == "path" and t["pose_path_weight"] == 10.0
+
+
+def test_the_anchors_adam_is_torchs_adam_bit_for_bit() -> None:
+    # experiments.Adam stands in for torch.optim.Adam (whose import costs each worker about 2 s): the same
+    # arithmetic, so 300 steps on a non-convex loss give the very same parameters.
+    import torch
+
+    from grammargrasp.experiments import Adam
+
+    torch.manual_seed(0)
+    w = torch.randn(8, 5)
+    mine = torch.zeros(1, 8, requires_grad=True)
+    ref = torch.zeros(1, 8, requires_grad=True)
+    opt, ref_opt = Adam(mine, lr=0.05), torch.optim.Adam([ref], lr=0.05)
+    for _ in range(300):
+        for p, o in ((mine, opt), (ref, ref_opt)):
+            p.grad = None
+            (torch.tanh(p @ w) - 0.3).square().sum().backward()
+            o.step()
+    assert torch.equal(mine, ref) and not torch.equal(mine, torch.zeros(1, 8))

@@ -209,3 +209,41 @@ def test_bench_figures_split_the_speedup_into_busy_share_and_run_slowdown(tmp_pa
         '{"phase1": {"wall_time_s": 1.5}, "phase2": {"wall_time_s": 2.0}}\n'
         '{"phase1": {"wall_time_s": 4.0}, "phase2": {"wall_time_s": 0.25}}\n')
     assert run_seconds(tmp_path / "records.jsonl") == 7.75
+
+
+_FORK_PROBE = """
+import sys
+import torch
+from grammargrasp import parallel
+
+MARK = {"v": 0}
+
+
+def work(_):  # torch ops in the worker: with the parent's OpenMP pool asked for two threads, this would hang
+    x = torch.randn(300, 300)
+    torch.nn.functional.conv3d(torch.randn(1, 2, 8, 8, 8), torch.randn(3, 2, 3, 3, 3)).sum()
+    return MARK["v"], torch.get_num_threads(), float((x @ x).sum()) == float((x @ x).sum())
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "threads":  # start torch's OpenMP pool in the parent
+        torch.set_num_threads(2)
+        (torch.randn(600, 600) @ torch.randn(600, 600)).sum()
+    MARK["v"] = 7  # set at run time: a forked worker sees it, a spawned one imports this file afresh
+    seen = {r for _, r in parallel.map_unordered(work, [0, 1, 2, 3], "process", 2, affinity=lambda x: x)}
+    print(sorted(seen))
+"""
+
+
+@pytest.mark.parametrize("state", ["idle", "threads"])
+def test_workers_are_forked_and_run_torch_on_one_thread(state: str, tmp_path: Path) -> None:
+    # forked on Linux even when torch is imported, so a worker starts with the parent's modules; its torch
+    # is set to one thread first, so even a parent whose OpenMP pool runs does not hang its workers
+    import subprocess
+    import sys
+
+    script = tmp_path / "probe.py"
+    script.write_text(_FORK_PROBE)
+    r = subprocess.run([sys.executable, str(script), state], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[(7, 1, True)]"

@@ -10,6 +10,7 @@ missing. Wall times go to ``timings.jsonl`` beside it.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -163,6 +164,7 @@ class AdaptJob:
 
 
 _WORLDS: dict[WorldSpec, TaskWorld] = {}
+_WORLDS_PID = [os.getpid()]  # a forked worker starts with its parent's cache: its open files are not its own
 
 
 def run_job(job: AdaptJob):
@@ -172,6 +174,9 @@ def run_job(job: AdaptJob):
 
     from .explore import run_adaptation
 
+    if _WORLDS_PID[0] != os.getpid():
+        _WORLDS.clear()
+        _WORLDS_PID[0] = os.getpid()
     if job.world not in _WORLDS:
         _WORLDS[job.world] = job.world.build()
     world = _WORLDS[job.world]

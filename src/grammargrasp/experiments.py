@@ -413,16 +413,45 @@ def pose_anchor(grammarizer, z_c: np.ndarray, p0: np.ndarray, steps: int = 300, 
     r0 = torch.tensor(np.asarray(p0[:3], dtype=np.float32))[None]
     q0 = torch.tensor(np.asarray(p0[3:], dtype=np.float32))[None]
     delta = torch.zeros_like(z, requires_grad=True)
-    opt = torch.optim.Adam([delta], lr=lr)
+    opt = Adam(delta, lr=lr)
     g = grammarizer
     for _ in range(steps):
-        opt.zero_grad()
+        delta.grad = None
         _, z_g = g.ae3.split(g.ae3.decode(z + delta))
         pose = g.ae2.decode_pose(z_g)  # (1, 7), unit quaternion
         loss = ((pose[:, :3] - r0) ** 2).sum() / 1e-4 + (1 - (pose[:, 3:] * q0).sum() ** 2)
         loss.backward()
         opt.step()
     return (z + delta).detach().numpy()[0].astype(np.float64)
+
+
+class Adam:
+    """Adam on one CPU tensor, the arithmetic of ``torch.optim.Adam``'s single-tensor path (no weight decay,
+    no amsgrad) op for op, so its steps are bit-identical to it (tested).
+
+    Why not ``torch.optim.Adam``: constructing any ``torch.optim`` optimiser imports ``torch._dynamo`` and
+    sympy, about 2 s and 800 modules, in every process that anchors a latent space (each ``adapt`` worker,
+    each ``explore``), for a 300-step loop on one small tensor."""
+
+    def __init__(self, param, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
+        import torch
+
+        self.param, self.lr, self.betas, self.eps, self.steps = param, lr, betas, eps, 0
+        self.exp_avg, self.exp_avg_sq = torch.zeros_like(param), torch.zeros_like(param)
+
+    def step(self) -> None:
+        import torch
+
+        beta1, beta2 = self.betas
+        grad = self.param.grad
+        self.steps += 1
+        with torch.no_grad():
+            self.exp_avg.lerp_(grad, 1 - beta1)
+            self.exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+            bias_correction1 = 1 - beta1 ** float(self.steps)
+            bias_correction2_sqrt = (1 - beta2 ** float(self.steps)) ** 0.5
+            denom = (self.exp_avg_sq.sqrt() / bias_correction2_sqrt).add_(self.eps)
+            self.param.addcdiv_(self.exp_avg, denom, value=-(self.lr / bias_correction1))
 
 
 def pose_agent_quaternion_spread(p0: np.ndarray, quaternion_std: float = PoseSpaceConfig().quaternion_std,

@@ -302,6 +302,16 @@ def _probe(encode, labels: np.ndarray | None, train: np.ndarray, test: np.ndarra
     return {f"{prefix}{k}": v for k, v in r.items()}
 
 
+def _head_accuracy(model, tg, labels: np.ndarray, rows: np.ndarray, batch_size: int) -> dict[str, float]:
+    """Accuracy of AE1's own linear class head (``train ae1 --class-weight``) on the labelled rows."""
+    rows = rows[labels[rows] >= 0]
+    if len(rows) == 0:
+        return {}
+    pred = torch.cat([model.class_logits(model.encode(tg.voxels[k], tg.physical[k], tg.environment[k])).argmax(1)
+                      for k in (torch.from_numpy(rows[s]) for s in _batches(len(rows), batch_size))])
+    return {"class_head_accuracy": float((pred.numpy() == labels[rows]).mean())}
+
+
 @torch.no_grad()
 def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fingertips: str | Path | None = None,
                         split: str = "test", plot: str | Path | None = None, plot_samples: int = 3,
@@ -349,6 +359,8 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
             out |= _probe(lambda k: model.encode(tg.voxels[k], tg.physical[k], tg.environment[k]), extras.label,
                           rows(tg.part_index, "parts", "train").numpy(), r.numpy(), t.get("split_seed", 0),
                           batch_size)
+        if model.config.classes and extras.label is not None:
+            out |= _head_accuracy(model, tg, extras.label, r.numpy(), batch_size)
         if plot:
             k = spread(r)
             prob, phys, _ = model.decode(model.encode(tg.voxels[k], tg.physical[k], tg.environment[k]))

@@ -5,8 +5,10 @@ Each item is one whole, self-contained run (for ``adapt``: one (pair, seed, agen
 so results never depend on scheduling; the caller writes them in a fixed order.
 
 - ``serial``: one after another in this process.
-- ``process``: ``workers`` processes, forked on Linux while this process has not imported torch (fast
-  to start), spawned otherwise (a fork of a process with live torch/OpenMP threads can deadlock). Each
+- ``process``: ``workers`` processes, forked on Linux (a worker starts at once, with the modules this
+  process has imported; spawned elsewhere). A forked worker of a process that imported torch sets torch
+  to one thread before anything else: torch's OpenMP pool does not survive a fork, and a child that
+  asks it for two threads deadlocks, while one thread never touches it (tested). Each
   worker holds one item at a time, chosen here (by ``affinity`` where given), so when a worker dies the
   item it held is known: it is retried once on a fresh worker, then reported failed. A worker exits
   when its parent dies (it polls its parent's pid), so a ``kill -9`` of the command leaves no orphans.
@@ -72,6 +74,10 @@ def watch_parent(parent: int) -> None:
 
 
 def _worker_init(parent: int, initializer: Callable[[], None] | None) -> None:
+    import sys
+
+    if "torch" in sys.modules:  # first, before any torch op (module docstring)
+        sys.modules["torch"].set_num_threads(1)
     watch_parent(parent)
     if initializer is not None:
         initializer()
@@ -129,7 +135,7 @@ def _process_map(fn, items, workers, describe, initializer, affinity):
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    ctx = mp.get_context("fork" if sys.platform.startswith("linux") and "torch" not in sys.modules else "spawn")
+    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     keys = [affinity(it) for it in items] if affinity is not None else [None] * len(items)
     attempts = [0] * len(items)
     queue = list(range(len(items)))
@@ -137,13 +143,18 @@ def _process_map(fn, items, workers, describe, initializer, affinity):
     seen: list[set] = [set() for _ in range(workers)]
     running: dict = {}
     failed: list[str] = []
+    closing: list[ProcessPoolExecutor] = []
 
     try:
         while queue or running:
             busy = {slot for slot, _ in running.values()}
             for slot in range(workers):
                 if not queue:
-                    break
+                    if slot not in busy and pools[slot] is not None:  # nothing left for it: let it exit now,
+                        pools[slot].shutdown(wait=False)            # beside the runs still going
+                        closing.append(pools[slot])
+                        pools[slot] = None
+                    continue
                 if slot in busy:
                     continue
                 if pools[slot] is None:
@@ -173,9 +184,11 @@ def _process_map(fn, items, workers, describe, initializer, affinity):
                     raise _named(exc, describe(items[i])) from None
                 yield items[i], result
     finally:
-        for pool in pools:
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
+        live = [p for p in pools if p is not None] + closing
+        for pool in live:  # every worker is told to stop before any is waited for, so they exit together
+            pool.shutdown(wait=False, cancel_futures=True)
+        for pool in live:
+            pool.shutdown(wait=True)
     if failed:
         raise RunsFailed(failed)
 

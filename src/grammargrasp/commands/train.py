@@ -62,6 +62,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--feature-weight", type=float, default=0.0,
                    help="extra BCE weight of the removed material's cells, the machined feature (ae1; "
                         "default 0, every cell alike)")
+    p.add_argument("--class-weight", type=float, default=0.0,
+                   help="weight of a cross-entropy term of the feature class from z_T by a linear head, "
+                        "so that the class is linear in the latent (ae1; default 0, no head)")
     p.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="constant",
                    help="learning rate over the --epochs: constant (default), cosine (down to 0) or "
                         "onecycle (a rise over 30 %% of the steps, then down); with a schedule --epochs "
@@ -120,9 +123,12 @@ def run(args: argparse.Namespace) -> int:
                          "give them to train ae1 / ae2 (AE3 takes those models as they are)")
     if args.model != "ae1" and args.feature_weight:
         raise InputError("--feature-weight weighs AE1's target voxels: give it to train ae1")
+    if args.model != "ae1" and args.class_weight:
+        raise InputError("--class-weight trains a class head on AE1's z_T: give it to train ae1")
     try:
         if args.model == "ae1":
-            cfg, fn = AE1Config(data=args.data, feature_weight=args.feature_weight, **voxel, **common), train_ae1
+            cfg, fn = AE1Config(data=args.data, feature_weight=args.feature_weight,
+                                      class_weight=args.class_weight, **voxel, **common), train_ae1
         elif args.model == "ae2":
             cfg, fn = AE2Config(data=args.data, **voxel, **common), train_ae2
         else:

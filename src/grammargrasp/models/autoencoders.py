@@ -41,12 +41,17 @@ class TargetAEConfig:
     """Voxel stages: "plain" (the paper's) or "residual" (a residual unit of two convs after each)."""
     downsample: str = "maxpool"
     """How the voxel encoder halves the grid: "maxpool" (the paper's) or "strided" (a stride-2 conv)."""
+    classes: int = 0
+    """Feature classes of the linear class head on z_T (``train ae1 --class-weight``); 0: no head (the
+    paper's)."""
 
     def __post_init__(self) -> None:
         check_grid(self.grid_n)
         check_arch(self.norm, self.block, self.downsample)
         if self.latent < 1:
             raise ValueError(f"latent must be >= 1, got {self.latent}")
+        if self.classes < 0:
+            raise ValueError(f"classes must be >= 0, got {self.classes}")
 
     def to_json(self) -> dict:
         return config_json(self)
@@ -134,6 +139,8 @@ class TargetAE(nn.Module):
         self.from_latent = nn.Linear(c.latent, c.hidden)
         self.decoder = VoxelDecoder(c.grid_n, c.channels, c.hidden, c.norm, c.block)
         self.vector_head = mlp([c.latent, c.vector_hidden, N_PHYSICAL + N_ENVIRONMENT])
+        if c.classes:
+            self.class_head = nn.Linear(c.latent, c.classes)  # linear: the class must be linear in z_T
         _buffers(self, "vector", N_PHYSICAL + N_ENVIRONMENT)
 
     def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
@@ -153,6 +160,12 @@ class TargetAE(nn.Module):
         """z_T (B, m_T) -> voxel logits (B, n, n, n), standardised vector (B, 11)."""
         logits = self.decoder(torch.relu(self.from_latent(z)))
         return logits, self.vector_head(z)
+
+    def class_logits(self, z: torch.Tensor) -> torch.Tensor:
+        """z_T (B, m_T) -> feature-class logits (B, classes); only for a model trained with a class head."""
+        if not self.config.classes:
+            raise ValueError("this AE1 has no class head (train it with --class-weight)")
+        return self.class_head(z)
 
     def decode_vector(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """z_T -> physical (B, 8), environment (B, 3) in SI, without the voxel decoder."""

@@ -83,12 +83,18 @@ class AE1Config(TrainConfig):
     """Extra BCE weight of the removed material's cells (inside the sample's stock, empty in the part: the
     machined feature), so the feature costs more than the stock when it is lost. 0: every cell alike
     (the paper's loss). Needs the stock a generated dataset stores; samples without one get no extra."""
+    class_weight: float = 0.0
+    """Weight of a cross-entropy term of the feature class, predicted from z_T by a linear head, so that
+    the class is linear in the latent (the linear probe of ``evaluate ae1``). 0: no head (the paper's
+    loss). Needs the labels a generated dataset stores; samples without one (label -1) are left out."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_arch(self.norm, self.block, self.downsample)
         if not self.feature_weight >= 0:
             raise ValueError(f"feature_weight (--feature-weight) must be >= 0, got {self.feature_weight}")
+        if not self.class_weight >= 0:
+            raise ValueError(f"class_weight (--class-weight) must be >= 0, got {self.class_weight}")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -83,12 +83,28 @@ def removed_material(data: TargetArrays, chunk: int = 4096) -> torch.Tensor:
     return out
 
 
+def class_labels(data: TargetArrays) -> torch.Tensor:
+    """(S,) int64 feature class of each sample (-1: unknown, an imported mesh); a clear error when the
+    dataset stores no labels, or none is known."""
+    from .data import load_target_extras
+
+    label = load_target_extras(data.path).label
+    if label is None or len(label) != len(data) or not (label >= 0).any():
+        raise InputError(f"{data.path}: no sample stores its feature class, so the class term (--class-weight) "
+                         "has nothing to learn; train without it, or on a dataset of `data targets`")
+    return torch.from_numpy(label)
+
+
 def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torch.Generator) -> Job:
+    from ..features import CLASS_NAMES
+
     sp = _splits(data.part_index, cfg, "parts")
     tr, va = sp["train"], sp["val"]
+    labels = class_labels(data) if cfg.class_weight > 0 else None
     model = fresh_model(TargetAEConfig(grid_n=data.grid_n, latent=cfg.latent or 32, channels=cfg.channels,
                                        hidden=cfg.hidden, norm=cfg.norm, block=cfg.block,
-                                       downsample=cfg.downsample), g_init)
+                                       downsample=cfg.downsample,
+                                       classes=len(CLASS_NAMES) if labels is not None else 0), g_init)
     mean, std = standardiser(torch.cat([data.physical[tr], data.environment[tr]], dim=1))
     model.set_normalisation(mean, std)
     model.to(dev)
@@ -98,8 +114,9 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
     def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
         v, p, e = (a[rows].to(dev, non_blocking=True) for a in (data.voxels, data.physical, data.environment))
         r = None if removed is None else removed[rows].to(dev, non_blocking=True)
+        y = None if labels is None else labels[rows].to(dev, non_blocking=True)
         return ae1_loss(model, v, p, e, vector_weight=cfg.vector_weight, pos_weight=pw, removed=r,
-                        feature_weight=cfg.feature_weight)
+                        feature_weight=cfg.feature_weight, labels=y, class_weight=cfg.class_weight)
 
     return Job("ae1", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
                 {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist()},
