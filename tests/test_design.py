@@ -218,6 +218,29 @@ def test_design_is_deterministic_and_starts_from_the_proposal(files, designed):
     assert r.best.score.objective == max(r.objectives)
 
 
+def test_family_starts_open_the_search_and_the_explorer_sets_out_from_the_best(files, designed):
+    from grammargrasp.design.search import family_starts
+
+    gz, sample, env = designed["gz"], designed["sample"], designed["env"]
+    fam = family_starts(gz, sample, env)
+    names = [n for n, _ in fam]
+    # ridged and knurled voxelize as flat at 16^3, so they encode as flat does and are left out
+    distinct = {default_fingertip(n).voxels(16).tobytes() for n in FAMILY_NAMES}
+    assert names[0] == "flat" and len(names) == len(distinct) == 6 and "ridged" not in names
+    assert all(z.shape == (gz.latent,) for _, z in fam) and len({z.tobytes() for _, z in fam}) == len(fam)
+    budget = 1 + len(fam) + 2
+    r = design_part(sample, gz, env, DesignConfig(budget=budget, starts="families"), progress=False)
+    starts = r.objectives[: 1 + len(fam)]
+    assert starts[0] == designed["result"].objectives[0]  # the proposal first, as with starts=proposal
+    assert r.start == (["proposal", *names])[int(np.argmax(starts))]
+    assert r.candidates == budget and r.best.score.objective == max(r.objectives)
+    again = design_part(sample, gz, env, DesignConfig(budget=budget, starts="families"), progress=False)
+    assert again.objectives == r.objectives and again.start == r.start
+    assert r.summary()["start"] == r.start and designed["result"].start == "proposal"
+    with pytest.raises(InputError, match="unknown start"):
+        DesignConfig(starts="best")
+
+
 def test_written_stl_is_watertight_and_reloads_to_the_same_outcome(designed):
     import trimesh
 

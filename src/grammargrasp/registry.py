@@ -33,3 +33,7 @@ def check_arch(norm: str, block: str, downsample: str) -> None:
                                  ("downsample", downsample, VOXEL_DOWNSAMPLES)):
         if value not in choices:
             raise ValueError(f"{name} {value!r} (--{name}): choose one of {', '.join(choices)}")
+
+
+DESIGN_STARTS = ("proposal", "families")
+"""Where ``grammargrasp design`` starts its search (``DesignConfig.starts``; docs/design.md)."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..registry import DESIGN_STARTS
 from .argtypes import positive_int
 
 
@@ -27,6 +28,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--explorer", choices=("power", "cmaes"), default="power",
                    help="explorer over z_C (default power: episodic PoWER; cmaes: CMA-ES)")
     p.add_argument("--seed", type=int, default=0, help="seed of the explorer (default 0)")
+    p.add_argument("--starts", choices=DESIGN_STARTS, default="proposal",
+                   help="where the design search starts: proposal (AE3's masked completion, default) or families "
+                        "(the proposal and the 8 families' pads encoded beside the part are the first 9 "
+                        "candidates; the explorer sets out from the best)")
     p.add_argument("--weights", default="masked",
                    help="an AE3 checkpoint with a mask token (default: the shipped `masked`)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default 1: one core)")
@@ -49,7 +54,7 @@ def design_command(args: argparse.Namespace) -> dict:
     from ..userparts import resolve_target
 
     torch.set_num_threads(args.threads)
-    config = DesignConfig(budget=args.budget, explorer=args.explorer, seed=args.seed)
+    config = DesignConfig(budget=args.budget, explorer=args.explorer, seed=args.seed, starts=args.starts)
     grammarizer, _ = weights.load(args.weights)
     sample = resolve_target(args.target, args.units, grammarizer.ae1.config.grid_n)
     check_graspable(sample)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..registry import SPLITS
+from ..registry import DESIGN_STARTS, SPLITS
 from .argtypes import positive_int
 
 
@@ -25,6 +25,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--parts", type=positive_int, help="only the first N parts of the stratified order (default all)")
     p.add_argument("--budget", type=positive_int, default=40,
                    help="candidates per search (the design, each family, the random design; default 40)")
+    p.add_argument("--starts", choices=DESIGN_STARTS, default="proposal",
+                   help="where the design search starts: proposal (AE3's masked completion, default) or families "
+                        "(the proposal and the 8 families' pads encoded beside the part are the first 9 "
+                        "candidates; the explorer sets out from the best)")
     p.add_argument("--explorer", choices=("power", "cmaes"), default="power", help="explorer (default power)")
     p.add_argument("--seed", type=int, default=0, help="seed of the searches and of the random designs (default 0)")
     p.add_argument("--workers", type=positive_int, default=2, help="parts in parallel processes (default 2)")
@@ -47,7 +51,8 @@ def _main(args: argparse.Namespace) -> int:
         if not (args.targets and args.fingertips):
             raise InputError("design-compare needs --targets and --fingertips (or --report RECORDS.jsonl)")
         cfg = CompareConfig(args.targets, args.fingertips, args.weights, args.split, args.parts, args.seed,
-                            DesignConfig(budget=args.budget, explorer=args.explorer, seed=args.seed))
+                            DesignConfig(budget=args.budget, explorer=args.explorer, seed=args.seed,
+                            starts=args.starts))
         records = run_compare(cfg, args.out, args.workers)
     args.out.mkdir(parents=True, exist_ok=True)
     s = report(records, args.out)

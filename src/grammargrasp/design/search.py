@@ -16,6 +16,14 @@
 
 The first candidate is the proposal itself (``delta = 0``); the best candidate is the one of highest
 objective (the first of equals). Same seed, same candidates and outcomes, bit for bit.
+
+**Starts** (``DesignConfig.starts``). ``proposal`` (the default): the search starts at the proposal.
+``families``: the first candidates are the proposal and each of the 8 families' reference pads
+(those that encode differently: 6 at 16^3) encoded by AE3 beside the part, at that pad's own learnt
+start pose (``z_C = E([z_T, F_G(family),
+F_p(p0_family)])``, anchored to that pose); the explorer then starts at the best of them, with the
+spread matched there. The candidates stay designs: each is decoded from z_C to voxels and fitted to
+the mount like any other. The starts count against the budget (7 of the default 40 at 16^3).
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ from ..environment import Environment
 from ..errors import InputError
 from ..fingertips import DEFAULT_FRICTION, Fingertip, default_fingertip
 from ..io import TargetSample
+from ..registry import DESIGN_STARTS
 from ..sim import DEFAULT_CONFIG, SimTarget
 from ..sim.hand import FingertipGeometry, fingertip_from_voxels
 from .geometry import fit_to_mount
@@ -58,8 +67,12 @@ class DesignConfig:
     """The robust objective's conditions (names of ``objective.CONDITIONS``)."""
     pad_friction: float = PAD_FRICTION
     """Friction coefficient of the pad material at the reference environment."""
+    starts: str = "proposal"
+    """Where the search starts (module docstring, "Starts"): "proposal" or "families"."""
 
     def __post_init__(self) -> None:
+        if self.starts not in DESIGN_STARTS:
+            raise InputError(f"unknown start {self.starts!r}: choose one of {', '.join(DESIGN_STARTS)}")
         if self.budget < 1:
             raise InputError(f"--budget must be >= 1 candidate, got {self.budget}")
         if self.explorer not in ("power", "power_paper", "cmaes"):
@@ -90,6 +103,8 @@ class SearchResult:
     wall_time_s: float
     start_pose: np.ndarray
     objectives: list[float] = field(default_factory=list)
+    start: str = "proposal"
+    """Which start the explorer set out from (the best of the starts; "proposal" or a family's name)."""
 
     def summary(self) -> dict:
         """Flat JSON-ready figures."""
@@ -100,7 +115,7 @@ class SearchResult:
                 "first_objective": f.objective, "first_success_rate": f.success_rate,
                 "first_holding_force_N": f.holding_force_N, "candidates": self.candidates,
                 "episodes": self.episodes, "wall_time_s": self.wall_time_s,
-                "start_pose": [float(v) for v in self.start_pose]}
+                "start_pose": [float(v) for v in self.start_pose], "start": self.start}
 
 
 NO_PAD = RobustScore(0.0, 0.0, DEFAULT_CONFIG.grip_force, 0.0, {"all": {"success": False, "failure_reason": "no_pad"}})
@@ -109,14 +124,20 @@ NO_PAD = RobustScore(0.0, 0.0, DEFAULT_CONFIG.grip_force, 0.0, {"all": {"success
 
 def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None, np.ndarray, np.ndarray | None]]],
             objective: RobustObjective, mean: np.ndarray, std: np.ndarray, config: DesignConfig,
-            log_path: str | Path | None, progress: bool, desc: str) -> tuple[Candidate, Candidate, int, list[float]]:
-    """The loop: the mean first, then the explorer's batches; -> (best, first, candidates, objectives)."""
+            log_path: str | Path | None, progress: bool, desc: str, starts: np.ndarray | None = None,
+            std_at: Callable[[np.ndarray], np.ndarray] | None = None
+            ) -> tuple[Candidate, Candidate, int, list[float], int]:
+    """The loop: the starts first (default: the mean alone), then the explorer's batches from the best
+    start (first of equals), with ``std_at(that start)`` as its spread where given, else ``std``;
+    -> (best, first, candidates, objectives, index of the start the explorer set out from)."""
     from tqdm import tqdm
 
     from ..explore.loop import EXPLORERS
     from ..output import write_text
 
-    explorer = EXPLORERS[config.explorer](mean, std)
+    starts = mean[None] if starts is None else np.asarray(starts, dtype=np.float64)
+    explorer = None
+    chosen = 0
     rng = np.random.default_rng(np.random.SeedSequence(config.seed))
     best = first = None
     objectives: list[float] = []
@@ -124,7 +145,10 @@ def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None,
     bar = tqdm(total=config.budget, desc=desc, unit="cand", disable=not progress, leave=False)
     batch = 0
     while len(objectives) < config.budget:
-        params = mean[None] if batch == 0 else explorer.ask(rng)
+        if batch > 0 and explorer is None:
+            chosen = int(np.argmax(objectives[: len(starts)]))
+            explorer = EXPLORERS[config.explorer](starts[chosen], std if std_at is None else std_at(starts[chosen]))
+        params = starts if batch == 0 else explorer.ask(rng)
         params = params[: config.budget - len(objectives)]
         scores = []
         for pad, pose, occ in propose(params):
@@ -145,7 +169,7 @@ def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None,
     if log_path is not None:
         write_text(log_path, "\n".join(lines) + "\n")
     assert best is not None and first is not None
-    return best, first, len(objectives), objectives
+    return best, first, len(objectives), objectives, chosen
 
 
 def _pads(friction: float) -> Callable[[np.ndarray], FingertipGeometry | None]:
@@ -199,6 +223,11 @@ def design_part(sample: TargetSample, grammarizer, environment: Environment | No
     env = environment or Environment.from_vector(sample.environment)
     z0, p0 = design_start(grammarizer, sample, env)
     std = matched_latent_std(grammarizer.decode_pose, z0)
+    labels, starts = ["proposal"], [np.zeros(len(z0))]
+    if config.starts == "families":
+        for name, z in family_starts(grammarizer, sample, env, config.pad_friction):
+            labels.append(name)
+            starts.append(z - z0)
     objective = RobustObjective(SimTarget.from_sample(sample), env, config.conditions, max_pads=8)
     pad_of = _pads(config.pad_friction)
     workspace = PoseSpaceConfig().workspace
@@ -212,9 +241,36 @@ def design_part(sample: TargetSample, grammarizer, environment: Environment | No
             out.append((pad_of(occ), pose, occ))
         return out
 
-    best, first, n, objs = _search(propose, objective, np.zeros(len(z0)), np.full(len(z0), std), config, log_path,
-                                   progress, "design")
-    return SearchResult(best, first, n, objective.episodes, time.perf_counter() - t0, p0, objs)
+    def std_at(delta: np.ndarray) -> np.ndarray:
+        return np.full(len(z0), std if not delta.any() else matched_latent_std(grammarizer.decode_pose, z0 + delta))
+
+    best, first, n, objs, chosen = _search(propose, objective, np.zeros(len(z0)), np.full(len(z0), std), config,
+                                           log_path, progress, "design", np.stack(starts), std_at)
+    return SearchResult(best, first, n, objective.episodes, time.perf_counter() - t0, p0, objs, labels[chosen])
+
+
+def family_starts(grammarizer, sample: TargetSample, environment: Environment,
+                  pad_friction: float = PAD_FRICTION) -> list[tuple[str, np.ndarray]]:
+    """(family name, z_C) for the 8 families' reference pads: each encoded beside the part at that pad's
+    learnt start pose, and anchored to it (module docstring, "Starts"); no episode is run. A family whose
+    z_C equals an earlier one's is left out (at 16^3 `ridged` and `knurled` voxelize exactly as `flat`: their
+    ridges are finer than a cell), since it would only repeat that candidate."""
+    from dataclasses import replace
+
+    from ..experiments import encode_task, learnt_start, pose_anchor
+    from ..fingertips import FAMILY_NAMES
+    from ..sim import GraspEvaluator
+
+    target = SimTarget.from_sample(sample)
+    out = []
+    for name in FAMILY_NAMES:
+        tip = replace(default_fingertip(name), friction=pad_friction)
+        with GraspEvaluator(target, tip, environment, backend="serial") as ev:
+            p0 = learnt_start(grammarizer, sample, tip, environment.vector, ev.starts_in_collision)[0]
+        z = pose_anchor(grammarizer, encode_task(grammarizer, sample, tip, environment.vector, p0)[0], p0)
+        if not any(np.array_equal(z, seen) for _, seen in out):
+            out.append((name, z))
+    return out
 
 
 def explore_pad(sample: TargetSample, tip: Fingertip, grammarizer, environment: Environment | None = None,
@@ -246,8 +302,8 @@ def explore_pad(sample: TargetSample, tip: Fingertip, grammarizer, environment: 
     def propose(params: np.ndarray):
         return [(pad, pose, occ) for pose in space.to_poses(params).poses]
 
-    best, first, n, objs = _search(propose, objective, space.initial_mean(), space.initial_std(), config, log_path,
-                                   progress, label)
+    best, first, n, objs, _ = _search(propose, objective, space.initial_mean(), space.initial_std(), config,
+                                      log_path, progress, label)
     return SearchResult(best, first, n, objective.episodes, time.perf_counter() - t0, p0, objs)
 
 
