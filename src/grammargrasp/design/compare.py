@@ -110,7 +110,7 @@ def compare_part(item: tuple[CompareConfig, int, int]) -> tuple[dict, dict]:
     t0 = time.perf_counter()
     d = design_part(sample, gz, config=cfg.design, progress=False)
     times["design_s"] = time.perf_counter() - t0
-    rec |= {"graspable": True, "design": _brief(d)}
+    rec |= {"graspable": True, "design": {**_brief(d), "start": d.start}}
     fams = {}
     for name in FAMILY_NAMES:
         t0 = time.perf_counter()
