@@ -1,5 +1,6 @@
 """The adaptation experiment through the real simulator and a (tiny) trained Grammarizer."""
 
+import hashlib
 import json
 import math
 
@@ -760,3 +761,33 @@ def test_the_anchors_adam_is_torchs_adam_bit_for_bit() -> None:
             (torch.tanh(p @ w) - 0.3).square().sum().backward()
             o.step()
     assert torch.equal(mine, ref) and not torch.equal(mine, torch.zeros(1, 8))
+
+
+def test_stage_clock_rewrites_a_missing_dataset_uncounted_and_checks_its_bytes(tmp_path):
+    # reproduce resumed on a machine that has the run folder's small files but not its datasets
+    from grammargrasp.commands.reproduce import StageClock
+
+    data = tmp_path / "data.bin"
+    calls = []
+
+    def write(content: bytes):
+        def fn():
+            calls.append(content)
+            data.write_bytes(content)
+        return fn
+
+    clock = StageClock(tmp_path)
+    clock.run("data", write(b"same bytes"), data)
+    seconds = clock.times["data"]
+    recorded = json.loads((tmp_path / "stage_outputs.json").read_text())["data"]
+    assert recorded == hashlib.sha256(b"same bytes").hexdigest()
+    StageClock(tmp_path).run("data", write(b"never called"), data)  # done, file present: skipped
+    assert calls == [b"same bytes"]
+    data.unlink()
+    again = StageClock(tmp_path)
+    again.run("data", write(b"same bytes"), data)
+    assert calls == [b"same bytes", b"same bytes"] and data.read_bytes() == b"same bytes"
+    assert again.times["data"] == seconds  # the rewrite is not counted
+    data.unlink()
+    with pytest.raises(InputError, match="differs from the first run's"):
+        StageClock(tmp_path).run("data", write(b"other bytes"), data)

@@ -89,17 +89,31 @@ class StageClock:
     A stage that was killed before it finished is rerun (and resumes its own work); the seconds it had
     already spent are kept by a heartbeat in ``OUT/stage_clock.json`` (every ``every`` seconds) and
     added to its time, so a reproduction resumed over several sessions reports its whole measured time.
+
+    A stage that writes one file (``output``: the datasets) records that file's SHA-256 in
+    ``OUT/stage_outputs.json``. If the stage is done but its file is gone (deleted to save space, or the
+    run folder's small files carried to another machine without the datasets), the stage is run again
+    without adding to its time, and the new file must have the recorded SHA-256: the datasets are
+    deterministic, so anything else is an error, not a silent change of the data the later stages use.
     """
 
     def __init__(self, out: Path, every: float = 30.0) -> None:
         self.times_file, self.clock_file, self.every = out / "stage_times.json", out / "stage_clock.json", every
+        self.outputs_file = out / "stage_outputs.json"
         self.times = json.loads(self.times_file.read_text()) if self.times_file.exists() else {}
         self.spent = json.loads(self.clock_file.read_text()) if self.clock_file.exists() else {}
+        self.outputs = json.loads(self.outputs_file.read_text()) if self.outputs_file.exists() else {}
 
-    def run(self, name: str, fn) -> None:
+    def run(self, name: str, fn, output: Path | None = None) -> None:
         from ..output import write_json
 
         if name in self.times:
+            if output is not None and not Path(output).exists():
+                print(f"[{name}] done before ({self.times[name]:.0f} s) but {Path(output).name} is gone: "
+                      "writing it again (not counted)", flush=True)
+                fn()
+                self._check_output(name, Path(output))
+                return
             print(f"[{name}] done before ({self.times[name]:.0f} s)")
             return
         before = float(self.spent.get(name, 0.0))
@@ -112,10 +126,38 @@ class StageClock:
         finally:
             beat.stop()
         self.times[name] = before + time.perf_counter() - t0
+        if output is not None:
+            self.outputs[name] = _sha256(Path(output))
+            write_json(self.outputs_file, self.outputs, indent=1)
         write_json(self.times_file, self.times, indent=1)
         self.spent.pop(name, None)
         write_json(self.clock_file, self.spent, indent=1)
         print(f"[{name}] {self.times[name]:.0f} s", flush=True)
+
+
+    def _check_output(self, name: str, output: Path) -> None:
+        from ..errors import InputError
+
+        want, got = self.outputs.get(name), _sha256(output)
+        if want is None:
+            self.outputs[name] = got
+            from ..output import write_json
+
+            write_json(self.outputs_file, self.outputs, indent=1)
+        elif got != want:
+            raise InputError(f"{output} was written again but differs from the first run's (SHA-256 {got[:12]}... "
+                             f"against {want[:12]}...): the later stages were made from the first; rerun the "
+                             "whole reproduction in a new --out, or with the same library versions")
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def reproduce(scale_name: str | Scale, out: Path, seed: int = 0, workers: int = 2, backend: str | None = None,
@@ -142,9 +184,9 @@ def reproduce(scale_name: str | Scale, out: Path, seed: int = 0, workers: int = 
     targets, tips = out / "targets.h5", out / "fingertips.h5"
     parts = max(24, round(s.samples * 24 / 140))
     stage("targets", lambda: generate_targets(targets, TargetConfig(parts=parts, samples=s.samples), seed,
-                                              workers=workers))
+                                              workers=workers), targets)
     stage("fingertips", lambda: generate_fingertips(tips, FingertipDataConfig(count=s.designs), seed,
-                                                    workers=workers))
+                                                    workers=workers), tips)
     runs = {k: out / k for k in ("ae1", "ae2", "ae3")}
 
     def train(kind: str, fn, cfg) -> None:
@@ -157,7 +199,7 @@ def reproduce(scale_name: str | Scale, out: Path, seed: int = 0, workers: int = 
     grasps = out / "grasps.h5"
     stage("grasps", lambda: generate_grasps(grasps, GraspDataConfig(
         targets=str(targets.resolve()), fingertips=str(tips.resolve()), pairs=s.grasp_pairs,
-        candidates=s.grasp_candidates), seed, workers=workers))
+        candidates=s.grasp_candidates), seed, workers=workers), grasps)
     stage("ae3", lambda: train("ae3", train_ae3, AE3Config(data=str(targets), fingertips=str(tips),
                                                            ae1=str(runs["ae1"]), ae2=str(runs["ae2"]),
                                                            grasps=str(grasps), out=str(runs["ae3"]),
