@@ -116,3 +116,25 @@ def test_truncated_and_foreign_files_are_refused(tmp_path):
         read_target(foreign, 0)
     with pytest.raises(InputError, match="out of range"):
         read_target(out, 1000)
+
+
+def test_content_digest_ignores_the_commit_and_sees_every_value(tmp_path):
+    # reproduce checks a rewritten dataset by this digest: a later commit must not count as a change of data
+    import h5py
+    import numpy as np
+
+    from grammargrasp.dataset import content_digest
+
+    def write(name: str, revision: str, value: float) -> str:
+        with h5py.File(tmp_path / name, "w") as f:
+            f.attrs.update({"git_revision": revision, "seed": 3})
+            f.create_dataset("samples/x", data=np.array([[1.0, np.nan], [value, 4.0]]), track_times=False)
+            f["samples/x"].attrs["unit"] = "m"
+        return content_digest(tmp_path / name)
+
+    base = write("a.h5", "abc", 2.0)
+    assert write("b.h5", "def", 2.0) == base  # another commit, the same content
+    assert write("c.h5", "abc", 2.5) != base  # one value changed
+    with h5py.File(tmp_path / "b.h5", "a") as f:
+        f.attrs["seed"] = 4
+    assert content_digest(tmp_path / "b.h5") != base  # any other attribute counts

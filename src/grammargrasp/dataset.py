@@ -218,3 +218,36 @@ def open_dataset(path: str | Path, kind: str, required: tuple[str, ...] = ()) ->
         f.close()
         raise InputError(f"{path} lacks the fields {', '.join(missing)}: regenerate it with this version")
     return f
+
+
+PROVENANCE_ATTRS = ("git_revision",)
+"""File attributes that say which commit wrote a dataset, not what it holds."""
+
+
+def content_digest(path: str | Path) -> str:
+    """SHA-256 of what an HDF5 dataset file holds: every attribute but :data:`PROVENANCE_ATTRS` and every
+    array's name, dtype, shape and bytes, in sorted order. Two runs of the same generator, seed and
+    library versions give the same digest on any commit, while their file bytes differ in the commit."""
+    import hashlib
+
+    h = hashlib.sha256()
+
+    def attrs(obj, name: str) -> None:
+        for k in sorted(obj.attrs):
+            if not (name == "/" and k in PROVENANCE_ATTRS):
+                h.update(f"{name}@{k}={obj.attrs[k]!r}".encode())
+
+    def visit(name: str, obj) -> None:
+        attrs(obj, name)
+        if isinstance(obj, h5py.Dataset):
+            a = obj[()]
+            h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
+            h.update(np.ascontiguousarray(a).tobytes() if a.dtype.kind != "O" else repr(a.tolist()).encode())
+
+    with h5py.File(path, "r") as f:
+        attrs(f, "/")
+        names: list[str] = []
+        f.visit(names.append)
+        for n in sorted(names):
+            visit(n, f[n])
+    return h.hexdigest()

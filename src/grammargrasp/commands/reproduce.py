@@ -90,11 +90,12 @@ class StageClock:
     already spent are kept by a heartbeat in ``OUT/stage_clock.json`` (every ``every`` seconds) and
     added to its time, so a reproduction resumed over several sessions reports its whole measured time.
 
-    A stage that writes one file (``output``: the datasets) records that file's SHA-256 in
-    ``OUT/stage_outputs.json``. If the stage is done but its file is gone (deleted to save space, or the
-    run folder's small files carried to another machine without the datasets), the stage is run again
-    without adding to its time, and the new file must have the recorded SHA-256: the datasets are
-    deterministic, so anything else is an error, not a silent change of the data the later stages use.
+    A stage that writes one dataset (``output``) records its content digest in ``OUT/stage_outputs.json``
+    (:func:`..dataset.content_digest`: SHA-256 of its arrays and attributes, less the commit that wrote
+    it). If the stage is done but its file is gone (deleted to save space, or the run folder's small
+    files carried to another machine without the datasets), the stage is run again without adding to its
+    time, and the new file must have the recorded digest: the datasets are deterministic, so anything
+    else is an error, not a silent change of the data the later stages use.
     """
 
     def __init__(self, out: Path, every: float = 30.0) -> None:
@@ -127,7 +128,7 @@ class StageClock:
             beat.stop()
         self.times[name] = before + time.perf_counter() - t0
         if output is not None:
-            self.outputs[name] = _sha256(Path(output))
+            self.outputs[name] = _digest(Path(output))
             write_json(self.outputs_file, self.outputs, indent=1)
         write_json(self.times_file, self.times, indent=1)
         self.spent.pop(name, None)
@@ -138,21 +139,28 @@ class StageClock:
     def _check_output(self, name: str, output: Path) -> None:
         from ..errors import InputError
 
-        want, got = self.outputs.get(name), _sha256(output)
+        want, got = self.outputs.get(name), _digest(output)
         if want is None:
             self.outputs[name] = got
             from ..output import write_json
 
             write_json(self.outputs_file, self.outputs, indent=1)
         elif got != want:
-            raise InputError(f"{output} was written again but differs from the first run's (SHA-256 {got[:12]}... "
+            raise InputError(f"{output} was written again but differs from the first run's (digest {got[:12]}... "
                              f"against {want[:12]}...): the later stages were made from the first; rerun the "
                              "whole reproduction in a new --out, or with the same library versions")
 
 
-def _sha256(path: Path) -> str:
+def _digest(path: Path) -> str:
+    """The content digest of a dataset file; the SHA-256 of its bytes for any other file."""
     import hashlib
 
+    import h5py
+
+    from ..dataset import content_digest
+
+    if h5py.is_hdf5(path):
+        return content_digest(path)
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
