@@ -292,6 +292,22 @@ def test_penalty_is_small_beside_the_quality_spread_at_the_matched_spread(files)
         assert 0.05 < row["penalty_target_mean"] + row["penalty_gripper_mean"] < 20  # standardised: order 1
 
 
+def test_without_a_success_the_penalty_on_every_episode_narrows_the_latent_search(files):
+    """The shipped weights on parts they never saw, every episode failing: the terms on every episode shrink
+    the policy's spread on its start, the terms on held grasps only keep it open like the pose agent's."""
+    from grammargrasp import weights
+    from grammargrasp.calibration import spread_without_success, summarize_failing
+
+    g, _ = weights.load()
+    with TaskWorld(files["targets"], files["fingertips"], g) as world:
+        rows = [spread_without_success(world, Task(t, t % 8), seed=t, batches=10) for t in (0, 5)]
+    s = summarize_failing(rows)
+    assert set(s["every"]["std_kept"]) == {"5", "10"}
+    assert s["every"]["std_kept"]["10"] < 0.5 * s["success"]["std_kept"]["10"]
+    assert s["success"]["std_kept"]["10"] > 0.6 and s["pose-learned-start"]["std_kept"]["10"] > 0.6
+    assert s["every"]["last_batch_mm_deg"][0] < s["every"]["first_batch_mm_deg"][0]
+
+
 def test_penalty_is_taken_in_standardised_units():
     """The eq. (23) terms: per-element mean of squares of the difference over AE3's spread."""
     import torch
@@ -410,6 +426,28 @@ def test_transfer_keeps_the_learned_grasp_after_a_gripper_change_and_re_encodes_
     space_c, mean_c = world.transferred_latent_space(a, c, space_a, mean)
     assert space_c is world.latent_space(c)
     np.testing.assert_array_equal(mean_c, mean)
+
+
+def test_gated_agent_is_latent_transfer_with_the_penalty_on_held_grasps_in_both_phases(world):
+    """latent-gated: the same spaces as latent-transfer (anchor, spread, screen) in phase 1 and after either
+    change, with eq. (23)'s terms charged only on successes."""
+    agent, ref = make_agents(world, ("latent-gated", "latent-transfer"))
+    a = Task(0, 0)
+    s1, r1 = agent.space_for(a), ref.space_for(a)
+    assert (s1.config.penalty_on, r1.config.penalty_on) == ("success", "every")
+    np.testing.assert_array_equal(s1.z_c, r1.z_c)
+    np.testing.assert_array_equal(s1.initial_std(), r1.initial_std())
+    assert s1.screens(0) and not s1.screens(1)
+    mean = np.random.default_rng(5).normal(0, 0.3, s1.dim)
+    for b in (Task(0, 1), Task(1, 0)):  # a gripper change, a target change
+        s2, m2 = agent.space_after(a, b, s1, mean)
+        t2, n2 = ref.space_after(a, b, r1, mean)
+        assert s2.config.penalty_on == "success"
+        np.testing.assert_array_equal(s2.z_c, t2.z_c)
+        np.testing.assert_array_equal(m2, n2)
+        sample = s2.to_poses(m2[None])
+        assert sample.penalty_on == "success"
+        np.testing.assert_array_equal(sample.poses, t2.to_poses(n2[None]).poses)
 
 
 def test_reanchored_transfer_moves_the_learned_grasp_with_the_centre_of_mass(world):

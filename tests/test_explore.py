@@ -166,6 +166,51 @@ def test_reward_eq23_parts_sum():
     np.testing.assert_allclose(r2.total, [0.95, 0.0])
 
 
+def test_penalty_on_success_charges_only_grasps_that_held():
+    outcomes = [SyntheticOutcome(True, 0.9, 0, 0), SyntheticOutcome(False, 0.0, 0, 0)]
+    every = SpaceSample(np.zeros((2, 7)), np.array([1.0, 4.0]), np.array([2.0, 0.5]))
+    gated = SpaceSample(every.poses, every.target_penalty, every.gripper_penalty, penalty_on="success")
+    cfg = RewardConfig(alpha=0.1, beta=0.2)
+    r, g = compute_rewards(outcomes, every, cfg), compute_rewards(outcomes, gated, cfg)
+    assert g.total[0] == r.total[0]  # the held grasp is charged as eq. (23) charges it
+    assert g.total[1] == 0.0 and r.total[1] < 0  # the failed one is not
+    np.testing.assert_array_equal(g.target_term, [0.1, 0.0])
+    with pytest.raises(InputError, match="penalty_on 'never'"):
+        SpaceSample(every.poses, every.target_penalty, every.gripper_penalty, penalty_on="never")
+
+
+def test_latent_space_passes_its_penalty_rule_to_the_rewards():
+    from grammargrasp.explore import LatentSpaceConfig
+
+    lat = SyntheticLatent(np.random.default_rng(0), k=6)
+    space = LatentSpace(z_c=np.zeros(6), decode=lat.decode, penalty=lambda z: ((z**2).mean(1), (z**2).mean(1)),
+                        config=LatentSpaceConfig(penalty_on="success"))
+    assert space.to_poses(np.ones((3, 6))).penalty_on == "success"
+    assert LatentSpace(z_c=np.zeros(6), decode=lat.decode).to_poses(np.ones((1, 6))).penalty_on == "every"
+    with pytest.raises(InputError, match="penalty_on"):
+        LatentSpaceConfig(penalty_on="sometimes")
+
+
+@pytest.mark.parametrize("rule", ["every", "success"])
+def test_without_a_success_only_the_gated_penalty_keeps_the_latent_search_open(rule):
+    """Every episode fails: with the terms on every episode the returns differ by the penalty alone, PoWER
+    follows the least-perturbed rollouts and the spread collapses on the start; gated, it stays open."""
+    from grammargrasp.explore import LatentSpaceConfig
+    from grammargrasp.explore.synthetic import ScriptedObjective
+
+    lat = SyntheticLatent(np.random.default_rng(1), k=8)
+    space = LatentSpace(z_c=np.zeros(8), decode=lat.decode, penalty=lambda z: ((z**2).mean(1), (z**2).mean(1)),
+                        config=LatentSpaceConfig(std=1.0, penalty_on=rule))
+    explorer = make_explorer("power", space)
+    r = run(ScriptedObjective(lambda i: False), space, explorer, 100, seed=0, progress=False)
+    assert r.episodes == 100 and not any(r.successes)
+    kept = float(np.mean(explorer.std / space.initial_std()))
+    if rule == "every":
+        assert kept < 0.3
+    else:
+        assert kept > 0.6
+
+
 def test_stop_rule_counts():
     rule = StopRule(StopConfig(window=5, threshold=0.8))
     seq = [0, 1, 1, 1, 1, 0, 1]  # windows: ..., [1,1,1,1,0] at 6 -> 0.8

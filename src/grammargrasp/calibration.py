@@ -55,3 +55,56 @@ def summarize_scale(rows: Sequence[dict]) -> dict:
             "penalty_target_mean": float(np.mean([r["penalty_target_mean"] for r in rows])),
             "penalty_gripper_mean": float(np.mean([r["penalty_gripper_mean"] for r in rows])),
             "quality_std_mean": float(np.mean([r["quality_std"] for r in rows]))}
+
+
+FAILING_BATCHES = (5, 10, 20)
+"""After how many all-failing batches :func:`spread_without_success` reports the spread kept."""
+
+
+def spread_without_success(world: TaskWorld, task: Task, seed: int, batches: int = max(FAILING_BATCHES)) -> dict:
+    """What PoWER does to the latent agent's spread on ``task`` while no episode succeeds, per penalty rule.
+
+    Every episode is taken to fail (quality 0: no simulation is run), so the returns are ``-alpha P_T -
+    beta P_G`` with the terms charged on every episode (``every``) and all 0 when they are charged on held
+    grasps only (``success``). The default explorer runs ``batches`` batches of the task's latent space
+    (screened as the agent's is); reported per rule: the mean over components of the policy spread over its
+    initial value after each of :data:`FAILING_BATCHES`, and the executed spread (mm, deg) of the first and
+    the last batch. The pose agent from the same start (``pose-learned-start``) is reported beside them.
+    """
+    from .explore import make_explorer
+    from .explore.loop import DEFAULT_REWARD, pose_spread
+    from .explore.reward import compute_rewards
+    from .explore.synthetic import ScriptedOutcome
+
+    spaces = {"every": world.latent_space(task, penalty_on="every"),
+              "success": world.latent_space(task, penalty_on="success"),
+              "pose-learned-start": world.learned_start_pose_space(task)}
+    out: dict = {"task": [task.target, task.fingertip]}
+    for name, space in spaces.items():
+        explorer = make_explorer("power", space)
+        rng = np.random.default_rng(np.random.SeedSequence(seed))
+        kept, spreads = {}, []
+        for b in range(batches):
+            params = explorer.ask(rng)
+            k = getattr(space, "oversample", 1)
+            if k > 1 and space.screens(b):
+                pool = np.vstack([params, *(explorer.ask(rng) for _ in range(k - 1))])
+                params = pool[space.select(pool, len(params))]
+            sample = space.to_poses(params)
+            failed = [ScriptedOutcome(False, 0.0)] * len(params)
+            explorer.tell(params, compute_rewards(failed, sample, DEFAULT_REWARD).total)
+            if b + 1 in FAILING_BATCHES:
+                kept[str(b + 1)] = float(np.mean(explorer.std / space.initial_std()))
+            if b in (0, batches - 1):
+                spreads.append(pose_spread(sample.poses))
+        out[name] = {"std_kept": kept, "first_batch_mm_deg": list(spreads[0]), "last_batch_mm_deg": list(spreads[-1])}
+    return out
+
+
+def summarize_failing(rows: Sequence[dict]) -> dict:
+    """Means over tasks of :func:`spread_without_success`'s figures, per rule."""
+    names = [k for k in rows[0] if k != "task"] if rows else []
+    return {n: {"std_kept": {b: float(np.mean([r[n]["std_kept"][b] for r in rows])) for b in rows[0][n]["std_kept"]},
+                "first_batch_mm_deg": np.mean([r[n]["first_batch_mm_deg"] for r in rows], axis=0).tolist(),
+                "last_batch_mm_deg": np.mean([r[n]["last_batch_mm_deg"] for r in rows], axis=0).tolist()}
+            for n in names}

@@ -25,6 +25,7 @@ import numpy as np
 from .environment import Environment
 from .errors import InputError
 from .explore import (
+    PENALTY_ON,
     Agent,
     ChangePair,
     LatentSpace,
@@ -39,7 +40,7 @@ from .explore import (
 )
 from .fingertips import Fingertip, load_fingertip
 from .io import TargetSample, read_target
-from .registry import PART_SPACES
+from .registry import DEFAULT_PENALTY_ON, PART_SPACES
 from .rotations import canonical, quat_multiply
 from .sim import GraspEvaluator, SimTarget
 from .sim.hand import HAND_OPENING
@@ -167,10 +168,12 @@ class TaskWorld:
                                             self.target(task.target).environment, self.latent_start(task))
         return self._codes[task]
 
-    def latent_space(self, task: Task, screen: str = "first", spread: str = "matched") -> LatentSpace:
+    def latent_space(self, task: Task, screen: str = "first", spread: str = "matched",
+                     penalty_on: str = "every") -> LatentSpace:
         """The task's latent space (anchored; spread ``matched`` to the pose agent's or ``learnt`` from the
         head, :func:`learnt_spread`; head-screened per ``screen``, a key of :data:`SCREEN_BATCHES`, when the
-        weights have a head), built once: anchoring costs ~0.4 s a task."""
+        weights have a head; eq. (23)'s terms charged per ``penalty_on``, a key of :data:`PENALTY_ON`),
+        built once: anchoring costs ~0.4 s a task."""
         if spread not in SPREADS:
             raise InputError(f"unknown spread {spread!r}: choose one of {', '.join(SPREADS)}")
         if (task, "none", spread) not in self._spaces:
@@ -182,7 +185,7 @@ class TaskWorld:
             plain = self._spaces[(task, "none", spread)]
             self._spaces[(task, screen, spread)] = screened_space(self.grammarizer, plain, *self.encode(task)[1:],
                                                                   screen)
-        return self._spaces[(task, screen, spread)]
+        return with_penalty_on(self._spaces[(task, screen, spread)], penalty_on)
 
     def transferred_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
                                  screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
@@ -197,9 +200,10 @@ class TaskWorld:
         changes and hurt after target changes.
         """
         if after.target != before.target:
-            return self.latent_space(after, screen), np.asarray(mean, dtype=np.float64)
+            return (self.latent_space(after, screen, penalty_on=space.config.penalty_on),
+                    np.asarray(mean, dtype=np.float64))
         learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0]
-        return self._anchored_on(after, learned, screen)
+        return self._anchored_on(after, learned, screen, space.config.penalty_on)
 
     def reanchored_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
                                 screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
@@ -213,12 +217,13 @@ class TaskWorld:
         """
         learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0].copy()
         learned[:3] += self.start_pose(after)[:3] - self.start_pose(before)[:3]
-        return self._anchored_on(after, learned, screen)
+        return self._anchored_on(after, learned, screen, space.config.penalty_on)
 
-    def _anchored_on(self, task: Task, pose: np.ndarray, screen: str) -> tuple[LatentSpace, np.ndarray]:
+    def _anchored_on(self, task: Task, pose: np.ndarray, screen: str,
+                     penalty_on: str = "every") -> tuple[LatentSpace, np.ndarray]:
         s = self.target(task.target)
         z_c, z_t, z_g = encode_task(self.grammarizer, s, self.fingertip(task.fingertip), s.environment, pose)
-        new = latent_space(self.grammarizer, z_c, z_t, z_g, pose, screen=screen)
+        new = with_penalty_on(latent_space(self.grammarizer, z_c, z_t, z_g, pose, screen=screen), penalty_on)
         return new, np.zeros(new.dim)
 
     def knn_prior_space(self, task: Task) -> ReanchoredPoseSpace:
@@ -386,6 +391,15 @@ def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray,
     std = None if spread_poses is None else learnt_spread(grammarizer, z_t, z_g, spread_poses, matched)
     space = LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched), std=std)
     return screened_space(grammarizer, space, z_t, z_g, screen)
+
+
+def with_penalty_on(space: LatentSpace, penalty_on: str) -> LatentSpace:
+    """``space`` with eq. (23)'s reconstruction terms charged per ``penalty_on`` (a key of :data:`PENALTY_ON`)."""
+    if penalty_on not in PENALTY_ON:
+        raise InputError(f"unknown penalty rule {penalty_on!r}: choose one of {', '.join(PENALTY_ON)}")
+    if space.config.penalty_on == penalty_on:
+        return space
+    return replace(space, config=replace(space.config, penalty_on=penalty_on))
 
 
 def screened_space(grammarizer, space: LatentSpace, z_t: np.ndarray, z_g: np.ndarray, screen: str) -> LatentSpace:
@@ -560,6 +574,7 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent-reanchored": lambda world: world.latent_space,
     "latent-spread": lambda world: lambda task: world.latent_space(task, spread="learnt"),
     "latent-pose-like": lambda world: lambda task: world.latent_space(task, spread="pose-like"),
+    "latent-gated": lambda world: lambda task: world.latent_space(task, penalty_on="success"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -581,6 +596,9 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
   rather than matched to the pose agent's: the one agent whose spread in pose space differs at the start;
 - ``latent-pose-like``: ``latent-transfer`` whose initial spread matches the rotation the pose agent
   actually executes (:func:`pose_agent_quaternion_spread`) rather than the std it draws with;
+- ``latent-gated``: ``latent-transfer`` whose eq. (23) reconstruction terms are charged only on episodes
+  whose grasp held (``penalty_on="success"``), so that a run without a success yet keeps exploring
+  instead of narrowing on its start (:data:`~grammargrasp.explore.base.PENALTY_ON`);
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
@@ -602,6 +620,7 @@ TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-reanchored": lambda world: world.reanchored_latent_space,
     "latent-spread": lambda world: world.transferred_latent_space,
     "latent-pose-like": lambda world: world.transferred_latent_space,
+    "latent-gated": lambda world: world.transferred_latent_space,
 }
 """Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
 
@@ -667,8 +686,11 @@ class ExploreResult:
 def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space: str = "latent",
                  explorer: str = "power", budget: int = 200, seed: int = 0, environment: Environment | None = None,
                  log_path: str | Path | None = None, resume: bool = False, backend: str = "serial",
-                 workers: int = 1, stop=None, progress: bool = True) -> ExploreResult:
-    """Search grasps of one part with one fingertip; every episode runs in MuJoCo on the true geometry."""
+                 workers: int = 1, stop=None, progress: bool = True,
+                 penalty_on: str = DEFAULT_PENALTY_ON) -> ExploreResult:
+    """Search grasps of one part with one fingertip; every episode runs in MuJoCo on the true geometry.
+    ``penalty_on``: which episodes the latent space charges eq. (23)'s reconstruction terms on
+    (:data:`PENALTY_ON`; no effect in the pose space)."""
     from .explore import make_explorer, run
 
     if budget <= 0:
@@ -684,7 +706,8 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
                                    backend="serial")
             with check:
                 p0 = learnt_start(grammarizer, sample, fingertip, env.vector, check.starts_in_collision)[0]
-        search = latent_space(grammarizer, *encode_task(grammarizer, sample, fingertip, env.vector, p0), p0)
+        search = with_penalty_on(latent_space(grammarizer, *encode_task(grammarizer, sample, fingertip,
+                                                                         env.vector, p0), p0), penalty_on)
     elif space == "pose":
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
     else:

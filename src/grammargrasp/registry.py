@@ -11,6 +11,12 @@ PART_SPACES = ("latent", "pose")
 """The search spaces of :func:`.experiments.explore_part` (of ``explore.SPACES``): AE3's latent space, or
 the raw pose."""
 
+PENALTY_RULES = ("every", "success")
+"""Which episodes the latent space's eq. (23) reconstruction terms are charged on (``explore --penalty-on``;
+``explore.base.PENALTY_ON`` says what each means)."""
+DEFAULT_PENALTY_ON = "every"
+"""The rule of ``explore`` and ``sweep`` without ``--penalty-on``."""
+
 SPLITS = ("train", "val", "test")
 """The autoencoders' splits, in the order of their codes in the datasets."""
 EVAL_SPLITS = (*SPLITS, "all")

@@ -55,6 +55,8 @@ class SweepWorld:
     """AE3 checkpoint; None = the shipped weights."""
     budget: int
     """Episode cap of each run."""
+    penalty_on: str = "every"
+    """Which episodes the latent space charges eq. (23)'s reconstruction terms on (``explore --penalty-on``)."""
 
 
 _GZ: dict = {}
@@ -79,7 +81,7 @@ def run_one(job: tuple[SweepWorld, SweepRun]) -> dict:
     rec = {**asdict(r), "budget": world.budget}
     try:
         res = explore_part(sample, default_fingertip(r.family), _grammarizer(world.weights), r.space, "power",
-                           world.budget, r.seed, progress=False)
+                           world.budget, r.seed, progress=False, penalty_on=world.penalty_on)
     except InputError as exc:
         if "no grasp exists" not in str(exc):
             raise
@@ -89,13 +91,16 @@ def run_one(job: tuple[SweepWorld, SweepRun]) -> dict:
 
 
 def plan(targets: str, training: dict, per_class: int, families: tuple[str, ...], seeds: int,
-         split: str = "test") -> list[SweepRun]:
+         split: str = "test", spaces: tuple[str, ...] = ("latent", "pose")) -> list[SweepRun]:
     """The runs: the first ``per_class`` held-out samples of each class x families x spaces x seeds."""
     from .dataset import open_dataset
     from .experiments import PART_SPACES
     from .features import CLASS_NAMES
     from .fingertips import FAMILY_NAMES
 
+    unknown = [s for s in spaces if s not in PART_SPACES]
+    if unknown or not spaces:
+        raise InputError(f"unknown space(s) {', '.join(unknown) or '(none)'}: choose from {', '.join(PART_SPACES)}")
     bad = [f for f in families if f not in FAMILY_NAMES]
     if bad or not families:
         raise InputError(f"unknown fingertip famil{'ies' if len(bad) > 1 else 'y'} {', '.join(bad) or '(none)'}: "
@@ -106,7 +111,7 @@ def plan(targets: str, training: dict, per_class: int, families: tuple[str, ...]
     runs = []
     for c, name in enumerate(CLASS_NAMES):
         for t in rows[labels[rows] == c][:per_class]:
-            runs += [SweepRun(int(t), name, fam, sp, s) for fam in families for sp in PART_SPACES
+            runs += [SweepRun(int(t), name, fam, sp, s) for fam in families for sp in PART_SPACES if sp in spaces
                      for s in range(seeds)]
     if not runs:
         raise InputError(f"no {split}-split samples in {targets}: use a larger dataset or --split all")

@@ -5,6 +5,11 @@ task's z_C at the latent agent's matched initial spread, runs the batch in MuJoC
 standardised penalties, the quality's standard deviation and the largest alpha = beta for which the
 mean penalty stays within 10 % of that deviation (docs/exploration.md explains the choice of the
 defaults from these figures).
+
+It also measures, on the same tasks and with no further simulation, what the penalty does while no
+episode has held: every episode is taken to fail and PoWER runs 20 batches of the task's latent space
+with eq. (23)'s terms charged on every episode and on held grasps only (``--penalty-on``), the pose agent
+from the same start beside them; reported is the share of the initial spread the policy keeps.
 """
 
 from __future__ import annotations
@@ -34,7 +39,14 @@ def _run(args: argparse.Namespace) -> int:
 
     from .. import weights
     from ..adaptation import task_pools
-    from ..calibration import RULE, penalty_scale, summarize_scale
+    from ..calibration import (
+        FAILING_BATCHES,
+        RULE,
+        penalty_scale,
+        spread_without_success,
+        summarize_failing,
+        summarize_scale,
+    )
     from ..errors import InputError
     from ..experiments import Task, TaskWorld
     from ..output import write_json
@@ -45,7 +57,7 @@ def _run(args: argparse.Namespace) -> int:
     grammarizer, side = weights.load(args.weights)
     pool_t, pool_g = task_pools(args.targets, args.fingertips, side.get("training"), args.split)
     rng = np.random.default_rng(np.random.SeedSequence(args.seed))
-    rows = []
+    rows, failing = [], []
     with TaskWorld(args.targets, args.fingertips, grammarizer) as world:
         bar = tqdm(total=args.tasks, desc="penalty scale", unit="task")
         tries = 0
@@ -54,17 +66,27 @@ def _run(args: argparse.Namespace) -> int:
             task = Task(int(rng.choice(pool_t)), int(rng.choice(pool_g)))
             if world.presearch(task, 24, rng) > 0:
                 rows += penalty_scale(world, [task], args.batch, rng)
+                failing.append(spread_without_success(world, task, args.seed + len(failing)))
                 bar.update(1)
         bar.close()
     s = summarize_scale(rows)
     result = {**machine(), "command": f"grammargrasp bench penalty --targets {args.targets} --fingertips "
               f"{args.fingertips} --tasks {args.tasks} --batch {args.batch} --split {args.split} --seed {args.seed}",
-              "rule": RULE, **s, "per_task": rows}
+              "rule": RULE, **s, "per_task": rows,
+              "without_success": {**summarize_failing(failing), "per_task": failing}}
     print(f"{s['tasks']} tasks ({s['tasks_with_quality_spread']} with quality spread): mean P_T "
           f"{s['penalty_target_mean']:.3f}, mean P_G {s['penalty_gripper_mean']:.3f}, mean quality std "
           f"{s['quality_std_mean']:.3f}")
     print(f"largest alpha = beta within {RULE:.0%} of the quality std: min {s['max_weight_min']:.4f}, "
           f"10th percentile {s['max_weight_p10']:.4f}, median {s['max_weight_median']:.4f}")
+    f = result["without_success"]
+    after = ", ".join(map(str, FAILING_BATCHES))
+    print(f"while every episode fails, the policy keeps of its initial spread after {after} batches:")
+    for name in ("every", "success", "pose-learned-start"):
+        kept = ", ".join(f"{v:.2f}" for v in f[name]["std_kept"].values())
+        label = {"every": "latent, penalty on every episode", "success": "latent, penalty on held grasps only",
+                 "pose-learned-start": "pose from the same start"}[name]
+        print(f"  {label}: {kept}")
     write_json(args.out, result)
     print(f"wrote {args.out}")
     return 0

@@ -13,6 +13,7 @@ from .argtypes import positive_int
 def register(subparsers: argparse._SubParsersAction) -> None:
     from ..adaptation import SPLITS
     from ..parallel import BACKENDS
+    from ..registry import DEFAULT_PENALTY_ON, PENALTY_RULES
     from ..weights import names_help
 
     p = subparsers.add_parser(
@@ -30,6 +31,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--families", default="flat,v_groove,concave_cylinder",
                    help="fingertip families, comma-separated (default flat,v_groove,concave_cylinder)")
     p.add_argument("--seeds", type=positive_int, default=1, help="explorer seeds per part (default 1)")
+    p.add_argument("--spaces", default="latent,pose",
+                   help="spaces to search, comma-separated (default latent,pose); a later run into the same "
+                   "--out adds the others")
+    p.add_argument("--penalty-on", choices=PENALTY_RULES, default=DEFAULT_PENALTY_ON,
+                   help="latent space: charge eq. (23)'s reconstruction terms on every episode or only on grasps "
+                   f"that held (explore --penalty-on) (default {DEFAULT_PENALTY_ON})")
     p.add_argument("--budget", type=positive_int, default=200, help="episode cap of each run (default 200)")
     p.add_argument("--split", choices=SPLITS, default="test",
                    help="which split's parts (default test: parts the weights never saw)")
@@ -53,10 +60,11 @@ def run(args: argparse.Namespace) -> int:
     weights = str(shipped.resolve(args.weights))
     training = read_sidecar(weights).get("training", {})
     families = tuple(f for f in args.families.split(",") if f)
-    runs = plan(str(args.targets), training, args.per_class, families, args.seeds, args.split)
+    spaces = tuple(s for s in args.spaces.split(",") if s)
+    runs = plan(str(args.targets), training, args.per_class, families, args.seeds, args.split, spaces)
     settings = {"targets": str(args.targets.resolve()), "weights": str(Path(weights).resolve()),
                 "per_class": args.per_class, "families": list(families), "seeds": args.seeds,
-                "budget": args.budget, "split": args.split}
+                "budget": args.budget, "split": args.split, "penalty_on": args.penalty_on}
     sfile = args.out / "settings.json"
     if sfile.exists():
         check_same_settings(json.loads(sfile.read_text()), settings, args.out, "a sweep",
@@ -64,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         args.out.mkdir(parents=True, exist_ok=True)
         write_json(sfile, settings, indent=2, newline=True)
-    world = SweepWorld(str(args.targets.resolve()), args.weights, args.budget)
+    world = SweepWorld(str(args.targets.resolve()), args.weights, args.budget, args.penalty_on)
     backend = "serial" if args.workers == 1 and args.backend == "process" else args.backend
     records = run_sweep(world, runs, args.out, backend, args.workers, args.address)
     summary = summarize_sweep(records)

@@ -5,7 +5,7 @@ See docs/exploration.md. The simulator and the Grammarizer plug in through the P
 """
 
 from .adapt import AdaptConfig, AdaptRecord, Agent, ChangePair, PhaseRecord, run_adaptation, run_protocol
-from .base import Explorer, Objective, Outcome, SearchSpace, SpaceSample, pose_seed
+from .base import PENALTY_ON, Explorer, Objective, Outcome, SearchSpace, SpaceSample, pose_seed
 from .cmaes import CMAES, CMAESConfig
 from .loop import EXPLORERS, RunResult, make_explorer, meta_path, run, state_path
 from .power import PoWER, PoWERConfig
@@ -28,7 +28,8 @@ from .survival import Interval, cluster_bootstrap_improvement, plot_km, rmst, su
 
 __all__ = [
     "AdaptConfig", "AdaptRecord", "Agent", "CMAES", "CMAESConfig", "ChangePair", "EXPLORERS", "Explorer",
-    "Interval", "LatentPenalty", "LatentSpace", "LatentSpaceConfig", "Objective", "Outcome", "PhaseRecord",
+    "Interval", "LatentPenalty", "LatentSpace", "LatentSpaceConfig", "Objective", "Outcome", "PENALTY_ON",
+    "PhaseRecord",
     "PoWER", "PoWERConfig", "PoseDecoder", "PoseSpace", "PoseSpaceConfig", "QUALITY_FNS", "ReanchoredPoseSpace",
     "RewardConfig", "Rewards", "RunResult", "SPACES", "SearchSpace", "SpaceSample", "StopConfig", "StopRule",
     "cluster_bootstrap_improvement", "compute_rewards", "finalize_poses", "grammarizer_callables", "grammarizer_screen",

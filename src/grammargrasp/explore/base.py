@@ -21,6 +21,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..errors import InputError
+
 
 @runtime_checkable
 class Outcome(Protocol):
@@ -48,6 +50,14 @@ class Objective(Protocol):
     def __call__(self, poses: np.ndarray) -> Sequence[Outcome]: ...
 
 
+PENALTY_ON = {
+    "every": "the reconstruction terms of eq. (23) are charged on every episode, as the paper writes it",
+    "success": "they are charged only on episodes whose grasp held: a failed grasp's reward is 0 whatever it "
+               "decoded from, so a run with no success yet explores as the pose agent does",
+}
+"""The rules for which episodes the eq. (23) reconstruction terms are charged on (docs/exploration.md)."""
+
+
 @dataclass(frozen=True)
 class SpaceSample:
     """What a search space makes of a batch of parameter vectors."""
@@ -58,6 +68,13 @@ class SpaceSample:
     """(B,) |z^_T - z_T|^2 of eq. (23); zeros in the pose space."""
     gripper_penalty: np.ndarray
     """(B,) |z^_G - z_G|^2 of eq. (23); zeros in the pose space."""
+    penalty_on: str = "every"
+    """Which episodes the two terms are charged on (a key of :data:`PENALTY_ON`): ``every`` (eq. 23 as the
+    paper writes it) or ``success`` (only episodes whose grasp held)."""
+
+    def __post_init__(self) -> None:
+        if self.penalty_on not in PENALTY_ON:
+            raise InputError(f"penalty_on {self.penalty_on!r}: choose one of {', '.join(PENALTY_ON)}")
 
 
 class SearchSpace(Protocol):

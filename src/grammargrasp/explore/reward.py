@@ -9,6 +9,15 @@ holds the success, stability and force terms). ``alpha = beta = 0.005`` comes fr
 that keeps the mean penalty within 10 % of the quality's standard deviation over a batch was 0.0073
 at the least, 0.026 at the median, so 0.005 keeps the rule on every measured task and reconstruction
 never outweighs grasping, as the paper asks. In the pose spaces both terms are zero.
+
+Which episodes the terms are charged on is the search space's (``SpaceSample.penalty_on``). ``every``
+is eq. (23) as written. Its flaw shows when no episode has held yet: every quality is 0, the returns
+differ only by the penalty, and PoWER's positive shift turns those small differences into the whole
+weighting, so each update moves towards the least-perturbed rollouts and the spread narrows on the
+start: without a success it falls to 17 % of its initial value in 10 batches and 7 % in 20 (the pose
+agent, whose returns are then all equal, keeps 86 %; docs/exploration.md). A start that is a poor grasp
+then traps the search. ``success`` charges the terms only on grasps that held, where they rank
+feasible grasps by how well they reconstruct the pair; a failed grasp's reward is 0.
 """
 
 from __future__ import annotations
@@ -76,6 +85,8 @@ def compute_rewards(outcomes: Sequence[Outcome], sample: SpaceSample, config: Re
     f = np.asarray(QUALITY_FNS[config.quality_fn](quality, success), dtype=np.float64)
     t = config.alpha * np.asarray(sample.target_penalty, dtype=np.float64)
     g = config.beta * np.asarray(sample.gripper_penalty, dtype=np.float64)
+    if sample.penalty_on == "success":  # a failed grasp has nothing for the terms to rank (module docstring)
+        t, g = t * success, g * success
     return Rewards(f - t - g, f, t, g)
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..rotations import canonical, quat_multiply
-from .base import SpaceSample
+from .base import PENALTY_ON, SpaceSample
 
 
 class PoseDecoder(Protocol):
@@ -173,8 +173,14 @@ class LatentSpaceConfig:
     """Initial policy std of each component of delta, in z_C units."""
     workspace: float = 0.2
     """Decoded positions are clipped to |x|, |y|, |z| <= workspace, m."""
+    penalty_on: str = "every"
+    """Which episodes eq. (23)'s reconstruction terms are charged on: every (the paper) or success (only
+    grasps that held; :data:`~grammargrasp.explore.base.PENALTY_ON`)."""
 
     def __post_init__(self) -> None:
+        if self.penalty_on not in PENALTY_ON:
+            raise InputError(f"LatentSpaceConfig.penalty_on {self.penalty_on!r}: choose one of "
+                             f"{', '.join(PENALTY_ON)}")
         if not self.std > 0:
             raise InputError(f"LatentSpaceConfig.std must be positive, got {self.std}")
         if not self.workspace > 0:
@@ -262,7 +268,7 @@ class LatentSpace:
             pt, pg = np.zeros(len(z)), np.zeros(len(z))
         else:
             pt, pg = (np.asarray(a, dtype=np.float64).reshape(len(z)) for a in self.penalty(z))
-        return SpaceSample(finalize_poses(poses, self.config.workspace), pt, pg)
+        return SpaceSample(finalize_poses(poses, self.config.workspace), pt, pg, self.config.penalty_on)
 
 
 class _GrammarizerDecoding:
