@@ -297,3 +297,85 @@ def test_the_ae1_ablation_table_comes_from_the_committed_runs():
     assert table in (ROOT / "docs" / "autoencoders.md").read_text()
     for v in manifest["variants"]:  # every variant was scored on the same 2,400 held-out samples
         assert json.loads((folder / v["name"] / "eval.json").read_text())["n_samples"] == 2400
+
+
+@pytest.mark.parametrize("seed, set_name", [(0, "1"), (1, "2")])
+def test_the_gated_validation_figures_come_from_the_committed_records(seed, set_name):
+    """docs/grasp-aware.md, `latent-gated` on the validation split: each row against `latent-transfer` is the
+    report of the committed records merged with `latent-transfer`'s on the same pairs."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    records, settings = merge_runs([data / "val-gated" / f"seed{seed}" / "records.jsonl",
+                                    data / "val-tuned-pose" / f"seed{seed}" / "records.jsonl"])
+    assert settings["split"] == "val" and settings["seed"] == seed
+    table = adaptation_table(summarize(records, baselines=("latent-transfer",)))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for kind in ("all", "gripper", "target"):
+        line = next(x for x in table.splitlines() if x.startswith(f"| latent-gated vs latent-transfer | {kind} |"))
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert f"| {set_name} | | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |" in doc
+
+
+def test_the_gated_validation_sweep_figures_come_from_the_committed_records():
+    """docs/grasp-aware.md: the two validation sweeps' records give the doc's table rows and the run-by-run
+    comparison, including the trapped part whose ungated runs never succeeded."""
+    import json
+
+    from grammargrasp.sweep import paired, summarize_sweep
+
+    data = ROOT / "docs" / "data"
+    gated, every = ([json.loads(x) for x in (data / d / "records.jsonl").read_text().splitlines()]
+                    for d in ("sweep-val-gated", "sweep-val-every"))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for records, space, label in ((gated, "latent", "latent, `--penalty-on success`"),
+                                  (every, "latent", "latent, `--penalty-on every`"), (every, "pose", "pose")):
+        a = summarize_sweep(records)["spaces"][space]["all"]
+        row = (f"| {label} | {a['runs']} | {a['reach_rate']:.2f} | {a['median_episodes_to_80']:.0f} | "
+               f"{a['median_episodes_capped']:.0f} |")
+        assert row in doc, row
+    p = paired(gated, every, "latent", "latent")
+    assert (p["only_a"], p["only_b"]) == (7, 2)
+    lo, hi = p["interval"]
+    assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" in doc
+    trapped = [r for r in every if r["target"] == 1674 and r["space"] == "latent"]
+    assert len(trapped) == 3 and sum(r["success_rate"] == 0 for r in trapped) == 2
+
+
+def test_the_gated_held_out_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, `latent-gated` held out: its records merged with the tuned-pose experiment's (the
+    same pairs) give the doc's agent and improvement rows; the sweeps give its reach figures and comparisons."""
+    import json
+
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+    from grammargrasp.sweep import paired, summarize_sweep
+
+    data = ROOT / "docs" / "data"
+    records, settings = merge_runs([data / "adapt-gated" / "records.jsonl",
+                                    data / "adapt-tuned-pose" / "records.jsonl"])
+    assert len(records) == 1200 and settings["split"] == "test"
+    table = adaptation_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
+                                                           "pose-knn-prior", "latent-transfer")))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    rows = [x for x in table.splitlines() if x.startswith(("| latent-gated |", "| latent-gated vs "))]
+    assert len(rows) == 18
+    for row in rows:
+        assert row in doc, row
+
+    def load(name):
+        return [json.loads(x) for x in (data / name / "records.jsonl").read_text().splitlines()]
+
+    gated, tuned, here = load("sweep-gated"), load("sweep-tuned"), load("sweep-every-here")
+    assert round(summarize_sweep(gated)["spaces"]["latent"]["all"]["reach_rate"], 2) == 0.83
+    assert round(summarize_sweep(here)["spaces"]["latent"]["all"]["reach_rate"], 2) == 0.85
+    for other, (only_a, only_b), text in ((tuned, (6, 5), "+2.0 episodes [-6.6,\n  +11.1]"),
+                                           (here, (4, 5), "+4.1 episodes [-4.0, +12.9]")):
+        p = paired(gated, other, "latent", "latent")
+        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
+        lo, hi = p["interval"]
+        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}," in text and f"{hi:+.1f}]" in text
+        assert text in doc

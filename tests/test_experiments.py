@@ -75,19 +75,19 @@ def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     config = AdaptConfig(phase1_budget=30, phase2_budget=20, stop=StopConfig(window=5, threshold=0.8))
     records = run_protocol(pairs, make_agents(world), world.objective, seeds=[0], config=config,
                            log_dir=files["dir"] / "adapt", progress=False)
-    assert len(records) == 8  # latent-transfer, pose, pose-reanchored, pose-learned-start on each pair
+    assert len(records) == 8  # latent-gated, pose, pose-reanchored, pose-learned-start on each pair
     for r in records:
         assert 1 <= r.phase1.episodes_run <= 30 and 1 <= r.phase2.episodes_run <= 20
         assert len(r.phase1.successes) == r.phase1.episodes_run
         if r.phase1.reached:
             assert r.phase1.reached_at >= 5 and np.mean(r.phase1.successes[r.phase1.reached_at - 5:
                                                                              r.phase1.reached_at]) >= 0.8
-    log = files["dir"] / "adapt" / "latent-transfer" / pairs[0].name / "seed0" / "phase1.jsonl"
+    log = files["dir"] / "adapt" / "latent-gated" / pairs[0].name / "seed0" / "phase1.jsonl"
     lines = log.read_text().splitlines()
     first = json.loads(lines[0])
     assert "quality" in first["outcome"] and len(first["pose"]) == 7
     s = summarize(records)
-    assert set(s["agents"]) == {"latent-transfer", "pose", "pose-reanchored", "pose-learned-start"}
+    assert set(s["agents"]) == {"latent-gated", "pose", "pose-reanchored", "pose-learned-start"}
 
 
 def test_no_feasible_pair_is_a_clear_error(world):
@@ -108,6 +108,9 @@ def test_explore_command_finds_and_writes_the_best_grasp(files, tmp_path):
     r = json.loads((tmp_path / "r.json").read_text())
     assert r["episodes"] <= 20 and len(r["best_pose"]) == 7 and 0 <= r["best_quality"] <= 1
     assert len((tmp_path / "run" / "episodes.jsonl").read_text().splitlines()) == r["episodes"]
+    assert json.loads((tmp_path / "run" / "settings.json").read_text())["penalty_on"] == "success"  # the default
+    charged = [json.loads(x) for x in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()]
+    assert all((e["reward_parts"]["target_term"] > 0) == e["success"] for e in charged)  # only held grasps pay
     again = run_cli("explore", "--target", f"{files['targets']}:0", "--weights", str(files["weights"]), "--out",
                     str(tmp_path / "run"))
     assert again.returncode == 2 and "--resume" in again.stderr
@@ -138,10 +141,10 @@ def test_adapt_command_writes_records_summary_and_plots_resumes_and_reports(file
     args = _adapt_args(files, tmp_path / "a")
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
-    for agent in ("latent-transfer", "pose", "pose-reanchored", "pose-learned-start"):
+    for agent in ("latent-gated", "pose", "pose-reanchored", "pose-learned-start"):
         assert f"| {agent} | target |" in proc.stdout
-    assert "| latent-transfer vs pose | target |" in proc.stdout
-    assert "| latent-transfer vs pose-reanchored | target |" in proc.stdout
+    assert "| latent-gated vs pose | target |" in proc.stdout
+    assert "| latent-gated vs pose-reanchored | target |" in proc.stdout
     records = (tmp_path / "a" / "records.jsonl").read_text()
     assert len(records.splitlines()) == 4
     for png in ("curves.png", "km.png"):
@@ -690,6 +693,35 @@ def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_
     assert other.returncode == 2 and "other settings (budget)" in other.stderr
     bad = run_cli(*args[:-4], "--families", "spoon", "--out", str(tmp_path / "c"))
     assert bad.returncode == 2 and "unknown fingertip family spoon" in bad.stderr
+    gated = run_cli(*args, "--penalty-on", "success", "--out", str(tmp_path / "a"))
+    assert gated.returncode == 2 and "other settings (penalty_on)" in gated.stderr
+    pose = run_cli(*args, "--spaces", "pose", "--out", str(tmp_path / "p"))  # the pose runs alone, the same bytes
+    assert pose.returncode == 0, pose.stderr
+    assert (tmp_path / "p" / "records.jsonl").read_text().splitlines() == [x for x in recs.splitlines()
+                                                                          if '"space": "pose"' in x]
+    same = run_cli("sweep", "--compare", str(tmp_path / "a" / "records.jsonl"), str(tmp_path / "b" / "records.jsonl"))
+    n = sum(r["space"] == "latent" for r in rows)
+    assert same.returncode == 0 and f"({n} runs)" in same.stdout and "mean +0.0 [+0.0, +0.0]" in same.stdout
+    none = run_cli("sweep", "--compare", str(tmp_path / "p" / "records.jsonl"), str(tmp_path / "b" / "records.jsonl"))
+    assert none.returncode == 2 and "no run of space latent has a counterpart" in none.stderr
+
+
+def test_paired_sweep_comparison_counts_runs_and_bounds_the_mean_difference():
+    from grammargrasp.sweep import paired
+
+    def rec(t, space, reached, graspable=True):
+        return {"target": t, "family": "flat", "seed": 0, "space": space, "reached_at": reached, "budget": 200,
+                "graspable": graspable}
+
+    a = [rec(0, "latent", 40), rec(1, "latent", None), rec(2, "latent", 60), rec(3, "latent", 20, False)]
+    b = [rec(0, "pose", 50), rec(1, "pose", 100), rec(2, "pose", None), rec(3, "pose", 30)]
+    p = paired(a, b, "latent", "pose")
+    assert (p["runs"], p["both_reached"], p["only_a"], p["only_b"]) == (3, 1, 1, 1)  # part 3: not graspable
+    assert p["mean_difference"] == pytest.approx((-10 + 100 - 140) / 3)
+    assert p["interval"][0] <= p["mean_difference"] <= p["interval"][1]
+    assert paired(a, b, "latent", "pose") == p  # seeded
+    with pytest.raises(InputError, match="no run of space pose"):
+        paired(a, a, "pose", "latent")
 
 
 @pytest.mark.slow
@@ -764,7 +796,7 @@ def test_reproduce_runs_every_stage_end_to_end_and_resumes(tmp_path):
     times = json.loads((tmp_path / "r" / "stage_times.json").read_text())
     assert list(times) == ["targets", "fingertips", "ae1", "ae2", "grasps", "ae3", "evaluate", "adapt"]
     assert "# grammargrasp reproduction (custom)" in text and "| AE3 | 71.16% |" in text
-    assert "after a change, latent-transfer vs pose" in text and "| total |" in text
+    assert "after a change, latent-gated vs pose" in text and "| total |" in text
     metrics = json.loads((tmp_path / "r" / "ae_metrics.json").read_text())
     assert set(metrics) == {"ae1", "ae2", "ae3"} and 0 <= metrics["ae2"]["iou"] <= 1
     assert reproduce(tiny, tmp_path / "r", workers=1).read_text() == text  # resumed: nothing reruns

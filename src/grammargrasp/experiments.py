@@ -611,9 +611,9 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 
 Every agent gets the same budget, window, success rule, simulator and initial spread in pose space.
 """
-DEFAULT_AGENTS = ("latent-transfer", "pose", "pose-reanchored", "pose-learned-start")
-"""The agents of ``adapt`` without ``--agents``: the latent agent of the held-out experiment
-(docs/grasp-aware.md, chosen on the validation split) and the three pose baselines of the issue."""
+DEFAULT_AGENTS = ("latent-gated", "pose", "pose-reanchored", "pose-learned-start")
+"""The agents of ``adapt`` without ``--agents``: the latent agent chosen on the validation split
+(docs/grasp-aware.md, "Charging the penalty on held grasps only") and the three pose baselines of the issue."""
 
 TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-transfer": lambda world: world.transferred_latent_space,

@@ -14,8 +14,9 @@ the raw pose."""
 PENALTY_RULES = ("every", "success")
 """Which episodes the latent space's eq. (23) reconstruction terms are charged on (``explore --penalty-on``;
 ``explore.base.PENALTY_ON`` says what each means)."""
-DEFAULT_PENALTY_ON = "every"
-"""The rule of ``explore`` and ``sweep`` without ``--penalty-on``."""
+DEFAULT_PENALTY_ON = "success"
+"""The rule of ``explore`` and ``sweep`` without ``--penalty-on`` (chosen on the validation split,
+docs/grasp-aware.md)."""
 
 SPLITS = ("train", "val", "test")
 """The autoencoders' splits, in the order of their codes in the datasets."""

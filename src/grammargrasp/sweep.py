@@ -188,11 +188,49 @@ def summarize_sweep(records: list[dict], threshold: float = 0.95) -> dict:
                                            for f in sorted({r["family"] for r in rs})}}
     lat, pose = out["spaces"].get("latent", {}).get("all"), out["spaces"].get("pose", {}).get("all")
     if lat and pose and lat["runs"]:
+        out["latent_vs_pose"] = paired(records, records, "latent", "pose")
         out["goal"] = {"latent_reach_rate_at_least": threshold,
                        "latent_reach_rate_met": bool(lat["reach_rate"] >= threshold),
                        "latent_median_capped_at_most_pose": bool(lat["median_episodes_capped"]
                                                                 <= pose["median_episodes_capped"])}
     return out
+
+
+def paired(records_a: list[dict], records_b: list[dict], space_a: str, space_b: str, boot: int = 4000,
+           seed: int = 0) -> dict:
+    """Run by run (the same part, family and seed, graspable in both), the ``space_a`` runs of ``records_a``
+    against the ``space_b`` runs of ``records_b``: how many reached 80 % in both, in only one, and the mean
+    and median difference of episodes to 80 % (a - b; the budget for a run that did not reach), with a 95 %
+    bootstrap interval of the mean over the runs (``boot`` resamples, seeded)."""
+    def index(records: list[dict], space: str) -> dict:
+        return {(r["target"], r["family"], r["seed"]): r for r in records if r["space"] == space and r.get("graspable")}
+
+    a, b = index(records_a, space_a), index(records_b, space_b)
+    keys = sorted(set(a) & set(b))
+    if not keys:
+        raise InputError(f"no run of space {space_a} has a counterpart of space {space_b} (same part, family, seed)")
+
+    def capped(r: dict) -> int:
+        return r["reached_at"] if r["reached_at"] is not None else r["budget"]
+
+    d = np.array([capped(a[k]) - capped(b[k]) for k in keys], dtype=np.float64)
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    means = d[rng.integers(0, len(d), (boot, len(d)))].mean(axis=1)
+    ra = [a[k]["reached_at"] is not None for k in keys]
+    rb = [b[k]["reached_at"] is not None for k in keys]
+    return {"runs": len(keys), "both_reached": sum(x and y for x, y in zip(ra, rb, strict=True)),
+            "only_a": sum(x and not y for x, y in zip(ra, rb, strict=True)),
+            "only_b": sum(y and not x for x, y in zip(ra, rb, strict=True)),
+            "mean_difference": float(d.mean()), "median_difference": float(np.median(d)),
+            "interval": [float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))]}
+
+
+def paired_line(p: dict, a: str, b: str) -> str:
+    """One sentence of :func:`paired`'s figures."""
+    lo, hi = p["interval"]
+    return (f"{a} against {b}, run by run ({p['runs']} runs): reached in both {p['both_reached']}, only {a} "
+            f"{p['only_a']}, only {b} {p['only_b']}; episodes to 80 % (budget if not reached) {a} - {b}: mean "
+            f"{p['mean_difference']:+.1f} [{lo:+.1f}, {hi:+.1f}], median {p['median_difference']:+.1f}")
 
 
 def sweep_markdown(summary: dict) -> str:

@@ -24,7 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(sorted: the same bytes for any backend), OUT/summary.json and OUT/sweep.md (reach-80 % rates and "
         "median episodes, overall and by class). A rerun resumes; parts the hand cannot open around are "
         "recorded and left out of the rates. See docs/exploration.md.")
-    p.add_argument("--targets", required=True, type=Path, help="target dataset (.h5), the weights' own")
+    p.add_argument("--targets", type=Path, default=None, help="target dataset (.h5), the weights' own (required "
+                   "unless --compare)")
     p.add_argument("--weights", default=None,
                    help=f"AE3 checkpoint or run folder, or a shipped name ({names_help()})")
     p.add_argument("--per-class", type=positive_int, default=1, help="held-out samples per class (default 1)")
@@ -44,6 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--backend", choices=BACKENDS, default="process", help="process (default) or ray")
     p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray), e.g. auto")
     p.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder (default runs/sweep)")
+    p.add_argument("--compare", nargs=2, metavar="RECORDS[:SPACE]", default=None,
+                   help="run nothing: compare two sweeps' records run by run (same part, family, seed), e.g. "
+                   "runs/a/records.jsonl:latent runs/b/records.jsonl:latent (space default latent): runs reached "
+                   "by both or one, and the mean difference of episodes to 80 %% with a 95 %% bootstrap interval")
     p.set_defaults(func=run)
 
 
@@ -53,8 +58,12 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..output import strict_json, write_json, write_text
     from ..runfolder import check_same_settings
-    from ..sweep import SweepWorld, plan, run_sweep, summarize_sweep, sweep_markdown
+    from ..sweep import SweepWorld, paired_line, plan, run_sweep, summarize_sweep, sweep_markdown
 
+    if args.compare is not None:
+        return _compare(args.compare)
+    if args.targets is None:
+        raise InputError("--targets is required: give the target dataset (.h5) the weights were trained on")
     if args.out.exists() and not args.out.is_dir():
         raise InputError(f"--out {args.out} is a file: give a folder")
     weights = str(shipped.resolve(args.weights))
@@ -80,6 +89,29 @@ def run(args: argparse.Namespace) -> int:
     md = sweep_markdown(summary)
     write_text(args.out / "sweep.md", md)
     print(md, end="")
+    if "latent_vs_pose" in summary:
+        print(paired_line(summary["latent_vs_pose"], "latent", "pose"))
     print(f"{len(records)} runs ({summary['ungraspable_runs']} on parts the hand cannot take); "
           f"records {args.out / 'records.jsonl'}, summary {args.out / 'summary.json'}")
+    return 0
+
+
+def _compare(specs: list[str]) -> int:
+    """``sweep --compare A[:SPACE] B[:SPACE]``: the run-by-run comparison of two sweeps' records."""
+    from ..errors import InputError
+    from ..sweep import paired, paired_line
+
+    loaded = []
+    for spec in specs:
+        path, _, space = spec.rpartition(":") if spec.endswith((":latent", ":pose")) else (spec, "", "latent")
+        f = Path(path)
+        if not f.is_file():
+            raise InputError(f"--compare {spec}: no such records file: give a sweep's records.jsonl[:latent|:pose]")
+        try:
+            records = [json.loads(x) for x in f.read_text().splitlines() if x.strip()]
+        except json.JSONDecodeError as exc:
+            raise InputError(f"--compare {spec}: not a sweep's records ({exc})") from None
+        loaded.append((records, space, f"{f.parent.name}:{space}"))
+    (ra, sa, na), (rb, sb, nb) = loaded
+    print(paired_line(paired(ra, rb, sa, sb), na, nb))
     return 0
