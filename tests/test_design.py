@@ -325,3 +325,13 @@ def test_design_cli_writes_files_that_grasp_reloads_and_compare_resumes(files, t
     assert again.returncode == 0 and (tmp_path / "c" / "records.jsonl").read_text() == records
     other = run_cli(*args[:-2], "--seed", "1", "--out", str(tmp_path / "c"))
     assert other.returncode == 2 and "other settings" in other.stderr
+    two = [a if a != "1" or args[i - 1] != "--parts" else "2" for i, a in enumerate(args[:-1])]
+    serial = run_cli(*two, str(tmp_path / "s"))
+    both = run_cli(*[a if args[i - 1] != "--workers" else "2" for i, a in enumerate(two)], str(tmp_path / "p"))
+    assert serial.returncode == 0 and both.returncode == 0, both.stderr
+    written = (tmp_path / "p" / "records.jsonl").read_text()
+    assert written == (tmp_path / "s" / "records.jsonl").read_text() and len(written.splitlines()) == 2
+    from grammargrasp.design.compare import read_records, report
+
+    report(read_records(tmp_path / "p" / "records.jsonl"), tmp_path / "r")  # the report rebuilds from the file
+    assert (tmp_path / "r" / "compare.md").read_text() == (tmp_path / "p" / "compare.md").read_text()

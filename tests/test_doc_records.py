@@ -379,3 +379,19 @@ def test_the_gated_held_out_tables_come_from_the_committed_records():
         lo, hi = p["interval"]
         assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}," in text and f"{hi:+.1f}]" in text
         assert text in doc
+
+
+def test_the_design_starts_validation_comparison_comes_from_the_committed_records(tmp_path):
+    """docs/design.md: the two validation comparisons (--starts proposal and families) rebuild their
+    compare.md, and the doc's rows are their first rows."""
+    from grammargrasp.design.compare import read_records, report
+
+    doc = (ROOT / "docs" / "design.md").read_text()
+    for start in ("proposal", "families"):
+        data = ROOT / "docs" / "data" / "design-compare-val-starts" / start
+        records = read_records(data / "records.jsonl")
+        assert len(records) == 8 and {r["design"]["start"] == "proposal" for r in records} == {start == "proposal"}
+        report(records, tmp_path / start)
+        md = (tmp_path / start / "compare.md").read_text()
+        assert md == (data / "compare.md").read_text()
+        assert f"| `{start}` " + md.splitlines()[2] in doc

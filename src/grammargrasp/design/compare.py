@@ -166,7 +166,13 @@ def run_compare(cfg: CompareConfig, out: str | Path, workers: int = 1, progress:
         done[rec["sample"]] = rec
         bar.update(1)
     bar.close()
-    return [done[s] for s in order]
+    ordered = [done[s] for s in order]
+    rest = [r for r in done.values() if r["sample"] not in set(order)]  # parts of an earlier, larger --parts
+    if todo:  # the parts' order, not the order they finished in: the same bytes, and report, for any --workers
+        from ..output import write_text
+
+        write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in ordered + rest))
+    return ordered
 
 
 def _append(path: Path, obj: dict) -> None:
