@@ -693,8 +693,8 @@ def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_
     assert other.returncode == 2 and "other settings (budget)" in other.stderr
     bad = run_cli(*args[:-4], "--families", "spoon", "--out", str(tmp_path / "c"))
     assert bad.returncode == 2 and "unknown fingertip family spoon" in bad.stderr
-    gated = run_cli(*args, "--penalty-on", "success", "--out", str(tmp_path / "a"))
-    assert gated.returncode == 2 and "other settings (penalty_on)" in gated.stderr
+    ungated = run_cli(*args, "--penalty-on", "every", "--out", str(tmp_path / "a"))  # not the default: refused
+    assert ungated.returncode == 2 and "other settings (penalty_on)" in ungated.stderr
     pose = run_cli(*args, "--spaces", "pose", "--out", str(tmp_path / "p"))  # the pose runs alone, the same bytes
     assert pose.returncode == 0, pose.stderr
     assert (tmp_path / "p" / "records.jsonl").read_text().splitlines() == [x for x in recs.splitlines()
