@@ -53,6 +53,8 @@ BAD_INPUT = {
     "bench physics": (["bench", "physics", "--out", "afile/b.json"], "is a file, not a folder"),
     "bench penalty": (["bench", "penalty", "--targets", "nosuch.h5", "--fingertips", "nosuch.h5", "--out",
                        "b.json"], "nosuch.h5 does not exist"),
+    "bench basis": (["bench", "basis", "--targets", "nosuch.h5", "--fingertips", "nosuch.h5", "--out", "b.json"],
+                    "nosuch.h5 does not exist"),
     "bench experiments": (["bench", "experiments", "--pairs", "0", "--out", "b.json"], "must be positive"),
     "bench design": (["bench", "design", "--targets", "t.h5", "--fingertips", "f.h5", "--parts", "0"],
                      "--parts: must be a positive integer"),

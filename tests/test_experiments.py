@@ -114,6 +114,15 @@ def test_explore_command_finds_and_writes_the_best_grasp(files, tmp_path):
     again = run_cli("explore", "--target", f"{files['targets']}:0", "--weights", str(files["weights"]), "--out",
                     str(tmp_path / "run"))
     assert again.returncode == 2 and "--resume" in again.stderr
+    aligned = run_cli("explore", "--target", f"{files['targets']}:0", "--fingertip", "flat", "--weights",
+                      str(files["weights"]), "--budget", "20", "--latent-basis", "decoder", "--out",
+                      str(tmp_path / "aligned"))
+    assert aligned.returncode == 0, aligned.stderr
+    assert json.loads((tmp_path / "aligned" / "settings.json").read_text())["latent_basis"] == "decoder"
+    rotated = [json.loads(x) for x in (tmp_path / "aligned" / "episodes.jsonl").read_text().splitlines()]
+    assert rotated[0]["pose"] != charged[0]["pose"]  # the same spread, other axes: other draws
+    np.testing.assert_allclose(np.std([e["params"] for e in rotated[:10]]), np.std([e["params"] for e in charged[:10]]),
+                               rtol=0.5)
     other = run_cli("explore", "--target", f"{files['targets']}:7", "--fingertip", "flat", "--weights",
                     str(files["weights"]), "--budget", "20", "--seed", "3", "--out", str(tmp_path / "run"), "--resume")
     assert other.returncode == 2 and "other settings (seed, target)" in other.stderr  # issue 11.1
@@ -695,6 +704,13 @@ def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_
     assert bad.returncode == 2 and "unknown fingertip family spoon" in bad.stderr
     ungated = run_cli(*args, "--penalty-on", "every", "--out", str(tmp_path / "a"))  # not the default: refused
     assert ungated.returncode == 2 and "other settings (penalty_on)" in ungated.stderr
+    aligned = run_cli(*args, "--latent-basis", "decoder", "--out", str(tmp_path / "a"))  # not the default: refused
+    assert aligned.returncode == 2 and "other settings (latent_basis)" in aligned.stderr
+    settings = json.loads((tmp_path / "a" / "settings.json").read_text())
+    del settings["latent_basis"]  # a folder made before the option existed resumes as the latent axes
+    (tmp_path / "a" / "settings.json").write_text(json.dumps(settings))
+    old = run_cli(*args, "--workers", "1", "--out", str(tmp_path / "a"))
+    assert old.returncode == 0 and (tmp_path / "a" / "records.jsonl").read_text() == recs, old.stderr
     pose = run_cli(*args, "--spaces", "pose", "--out", str(tmp_path / "p"))  # the pose runs alone, the same bytes
     assert pose.returncode == 0, pose.stderr
     assert (tmp_path / "p" / "records.jsonl").read_text().splitlines() == [x for x in recs.splitlines()
@@ -861,3 +877,27 @@ def test_stage_clock_rewrites_a_missing_dataset_uncounted_and_checks_its_bytes(t
     data.unlink()
     with pytest.raises(InputError, match="differs from the first run's"):
         StageClock(tmp_path).run("data", write(b"other bytes"), data)
+
+
+def test_aligned_agent_is_the_gated_agent_in_the_decoders_basis_carried_to_phase_2(world):
+    """latent-aligned: latent-gated's anchor, spread, screen and penalty rule, with its explorer's axes the
+    decoder's pose-sensitive directions at the phase-1 anchor; after either change the policy keeps them."""
+    from grammargrasp.experiments import decoder_basis
+
+    agent, ref = make_agents(world, ("latent-aligned", "latent-gated"))
+    a = Task(0, 0)
+    s1, r1 = agent.space_for(a), ref.space_for(a)
+    assert r1.basis is None and s1.config.penalty_on == "success"
+    np.testing.assert_array_equal(s1.z_c, r1.z_c)
+    np.testing.assert_array_equal(s1.initial_std(), r1.initial_std())
+    np.testing.assert_array_equal(s1.basis, decoder_basis(s1.decode, s1.z_c))
+    u = np.random.default_rng(6).normal(0, 0.3, (4, s1.dim))
+    np.testing.assert_array_equal(s1.to_poses(u).poses, r1.to_poses(u @ s1.basis.T).poses)
+    for b in (Task(0, 1), Task(1, 0)):  # a gripper change, a target change
+        s2, m2 = agent.space_after(a, b, s1, u[0])
+        t2, n2 = ref.space_after(a, b, r1, u[0] @ s1.basis.T)
+        np.testing.assert_array_equal(s2.basis, s1.basis)
+        np.testing.assert_array_equal(s2.z_c, t2.z_c)
+        np.testing.assert_allclose(s2.delta(m2[None])[0], n2, atol=1e-12)
+    with pytest.raises(InputError, match="unknown latent basis 'skew'"):
+        world.latent_space(a, basis="skew")

@@ -350,3 +350,72 @@ def test_pose_seed_is_a_function_of_the_poses():
     p = np.random.default_rng(0).normal(size=(4, 7))
     assert pose_seed(p, 1) == pose_seed(p.copy(), 1) != pose_seed(p, 2)
     assert pose_seed(p[:3], 1) != pose_seed(p, 1) and 0 <= pose_seed(p) < 2**63
+
+
+def _mixed_decoder(k: int = 12, spectrum=(5.0, 2.0, 1.0, 1.0, 1.0, 1.0, 0.5)):
+    """An affine z_C -> pose decoder whose pose directions have the given sensitivities, each mixed into
+    every latent coordinate (as AE3 + AE2 mix position and rotation)."""
+    rng = np.random.default_rng(100)
+    u = np.linalg.qr(rng.standard_normal((7, 7)))[0]
+    v = np.linalg.qr(rng.standard_normal((k, k)))[0][:, :7]
+    a = np.array([0.01] * 3 + [0.1] * 4)[:, None] * (u @ np.diag(spectrum) @ v.T)
+    b = np.array([0.0, 0.0, 0.06, 0.0, 1.0, 0.0, 0.0])
+    return lambda z: np.asarray(z, dtype=np.float64) @ a.T + b
+
+
+def test_a_basis_maps_the_explorers_coordinates_to_the_same_latent_perturbation():
+    from dataclasses import replace
+
+    decode = _mixed_decoder()
+    plain = LatentSpace(z_c=np.linspace(-1, 1, 12), decode=decode, screen=lambda z: -np.abs(z).sum(1), oversample=2)
+    basis = np.linalg.qr(np.random.default_rng(3).standard_normal((12, 12)))[0]
+    rotated = replace(plain, basis=basis)
+    u = np.random.default_rng(4).standard_normal((6, 12))
+    np.testing.assert_allclose(rotated.delta(u), u @ basis.T)
+    np.testing.assert_array_equal(rotated.to_poses(u).poses, plain.to_poses(u @ basis.T).poses)
+    np.testing.assert_array_equal(rotated.select(u, 3), plain.select(u @ basis.T, 3))
+    np.testing.assert_array_equal(plain.delta(u), u)  # no basis: the latent axes
+    np.testing.assert_array_equal(rotated.reanchored(np.zeros(12)).basis, basis)  # the axes carry over a change
+    with pytest.raises(InputError, match="orthonormal"):
+        replace(plain, basis=2 * basis)
+    with pytest.raises(InputError, match="orthonormal"):
+        replace(plain, basis=np.eye(11))
+
+
+def test_the_decoder_basis_orders_latent_directions_by_their_pose_sensitivity():
+    from grammargrasp.experiments import decoder_basis
+
+    decode = _mixed_decoder()
+    z0 = np.zeros(12)
+    b = decoder_basis(decode, z0)
+    np.testing.assert_allclose(b.T @ b, np.eye(12), atol=1e-10)
+    scale = np.array([0.01] * 3 + [0.1] * 4)
+    jac = np.stack([(decode(z0[None] + 1e-3 * b[:, i][None]) - decode(z0[None]))[0] / 1e-3 / scale
+                    for i in range(12)], axis=1)  # (7, 12): each basis direction's scaled pose change
+    gain = np.linalg.norm(jac, axis=0)
+    np.testing.assert_allclose(gain[:7], [5.0, 2.0, 1.0, 1.0, 1.0, 1.0, 0.5], rtol=1e-6)
+    assert gain[7:].max() < 1e-8  # the directions that leave the pose unchanged come last
+    assert np.all(b[np.abs(b).argmax(axis=0), np.arange(12)] > 0)  # each sign fixed by the decoder alone
+    np.testing.assert_array_equal(b, decoder_basis(decode, z0))
+
+
+def test_in_the_decoder_basis_power_narrows_the_sensitive_direction_and_reaches_sooner():
+    """A decoder that turns the rotation 10 times faster along one direction than along another, mixed
+    into every latent coordinate: PoWER's diagonal spread over the latent axes cannot narrow that direction
+    alone, and in the decoder's basis it can, so it reaches 80 % in fewer episodes on every seed."""
+    from dataclasses import replace
+
+    from grammargrasp.experiments import decoder_basis
+
+    decode = _mixed_decoder()
+    optimum = tuple(decode(np.full((1, 12), 0.05))[0])
+    objective = BumpObjective(optimum, position_scale=0.004, rotation_scale=0.08, success_quality=0.6)
+    plain = LatentSpace(z_c=np.zeros(12), decode=decode)
+    aligned = replace(plain, basis=decoder_basis(decode, plain.z_c))
+    reached = {}
+    for name, space in (("axes", plain), ("decoder", aligned)):
+        reached[name] = [run(objective, space, make_explorer("power", space), 300, seed=s, progress=False).reached_at
+                         for s in range(6)]
+    assert None not in reached["decoder"]
+    axes = [300 if r is None else r for r in reached["axes"]]
+    assert np.mean(reached["decoder"]) < 0.75 * np.mean(axes), reached

@@ -108,3 +108,40 @@ def summarize_failing(rows: Sequence[dict]) -> dict:
                 "first_batch_mm_deg": np.mean([r[n]["first_batch_mm_deg"] for r in rows], axis=0).tolist(),
                 "last_batch_mm_deg": np.mean([r[n]["last_batch_mm_deg"] for r in rows], axis=0).tolist()}
             for n in names}
+
+
+def decoder_sensitivity(world: TaskWorld, task: Task) -> dict:
+    """How far the latent agent's decoded pose moves per matched-spread step of z_C, direction by direction.
+
+    At the task's anchored latent space (the agent's start and matched spread ``s``): the singular values
+    of :func:`~grammargrasp.experiments.pose_jacobian` times ``s`` (pose-agent stds per step, falling), and
+    those of its position rows in mm and of its quaternion rows as rotation angles in degrees (a small
+    rotation by ``theta`` moves a unit quaternion by ``theta / 2``). No episode is run.
+    """
+    from .experiments import pose_jacobian
+    from .explore import PoseSpaceConfig
+
+    space = world.latent_space(task, penalty_on="success")
+    s = float(space.config.std)
+    jac = pose_jacobian(space.decode, space.z_c)
+    c = PoseSpaceConfig()
+    return {"task": [task.target, task.fingertip], "matched_std": s,
+            "pose_std_per_step": (np.linalg.svd(jac, compute_uv=False) * s).tolist(),
+            "mm_per_step": (np.linalg.svd(jac[:3] * c.position_std, compute_uv=False) * 1000 * s).tolist(),
+            "deg_per_step": (np.degrees(2 * np.linalg.svd(jac[3:] * c.quaternion_std, compute_uv=False)[:3]) * s)
+            .tolist()}
+
+
+def summarize_sensitivity(rows: Sequence[dict]) -> dict:
+    """Medians over tasks of :func:`decoder_sensitivity`'s figures and of the ratios that say how unequal
+    the directions are: the strongest pose direction over the sixth, and the strongest rotation over the
+    weakest (and the same for position)."""
+    def med(key: str) -> list[float]:
+        return np.median([r[key] for r in rows], axis=0).tolist()
+
+    return {"tasks": len(rows), "pose_std_per_step_median": med("pose_std_per_step"),
+            "mm_per_step_median": med("mm_per_step"), "deg_per_step_median": med("deg_per_step"),
+            "pose_ratio_1_to_6_median": float(np.median([r["pose_std_per_step"][0] / r["pose_std_per_step"][5]
+                                                         for r in rows])),
+            "rotation_ratio_median": float(np.median([r["deg_per_step"][0] / r["deg_per_step"][2] for r in rows])),
+            "position_ratio_median": float(np.median([r["mm_per_step"][0] / r["mm_per_step"][2] for r in rows]))}

@@ -40,7 +40,7 @@ from .explore import (
 )
 from .fingertips import Fingertip, load_fingertip
 from .io import TargetSample, read_target
-from .registry import DEFAULT_PENALTY_ON, PART_SPACES
+from .registry import DEFAULT_LATENT_BASIS, DEFAULT_PENALTY_ON, LATENT_BASES, PART_SPACES
 from .rotations import canonical, quat_multiply
 from .sim import GraspEvaluator, SimTarget
 from .sim.hand import HAND_OPENING
@@ -95,6 +95,7 @@ class TaskWorld:
         self._scenes: OrderedDict[Task, GraspEvaluator] = OrderedDict()
         self._codes: dict[Task, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._spaces: dict[tuple[Task, str, str], LatentSpace] = {}
+        self._bases: dict[tuple, np.ndarray] = {}
         self._learnt: dict[Task, np.ndarray] = {}
 
     def target(self, i: int) -> TargetSample:
@@ -169,13 +170,15 @@ class TaskWorld:
         return self._codes[task]
 
     def latent_space(self, task: Task, screen: str = "first", spread: str = "matched",
-                     penalty_on: str = "every") -> LatentSpace:
+                     penalty_on: str = "every", basis: str = "axes") -> LatentSpace:
         """The task's latent space (anchored; spread ``matched`` to the pose agent's or ``learnt`` from the
         head, :func:`learnt_spread`; head-screened per ``screen``, a key of :data:`SCREEN_BATCHES`, when the
-        weights have a head; eq. (23)'s terms charged per ``penalty_on``, a key of :data:`PENALTY_ON`),
-        built once: anchoring costs ~0.4 s a task."""
+        weights have a head; eq. (23)'s terms charged per ``penalty_on``, a key of :data:`PENALTY_ON`; the
+        explorer's axes per ``basis``, a key of :data:`LATENT_BASES`), built once: anchoring costs ~0.4 s a
+        task."""
         if spread not in SPREADS:
             raise InputError(f"unknown spread {spread!r}: choose one of {', '.join(SPREADS)}")
+        check_basis(basis)
         if (task, "none", spread) not in self._spaces:
             poses = self.ranked_starts(task) if spread == "learnt" else None
             self._spaces[(task, "none", spread)] = latent_space(self.grammarizer, *self.encode(task),
@@ -185,7 +188,12 @@ class TaskWorld:
             plain = self._spaces[(task, "none", spread)]
             self._spaces[(task, screen, spread)] = screened_space(self.grammarizer, plain, *self.encode(task)[1:],
                                                                   screen)
-        return with_penalty_on(self._spaces[(task, screen, spread)], penalty_on)
+        space = with_penalty_on(self._spaces[(task, screen, spread)], penalty_on)
+        if basis == "axes":
+            return space
+        if (task, screen, spread, basis) not in self._bases:
+            self._bases[(task, screen, spread, basis)] = decoder_basis(space.decode, space.z_c)
+        return replace(space, basis=self._bases[(task, screen, spread, basis)])
 
     def transferred_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
                                  screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
@@ -200,10 +208,11 @@ class TaskWorld:
         changes and hurt after target changes.
         """
         if after.target != before.target:
-            return (self.latent_space(after, screen, penalty_on=space.config.penalty_on),
-                    np.asarray(mean, dtype=np.float64))
+            new = self.latent_space(after, screen, penalty_on=space.config.penalty_on)
+            return replace(new, basis=space.basis), np.asarray(mean, dtype=np.float64)
         learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0]
-        return self._anchored_on(after, learned, screen, space.config.penalty_on)
+        new, mean2 = self._anchored_on(after, learned, screen, space.config.penalty_on)
+        return replace(new, basis=space.basis), mean2
 
     def reanchored_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
                                 screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
@@ -217,7 +226,8 @@ class TaskWorld:
         """
         learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0].copy()
         learned[:3] += self.start_pose(after)[:3] - self.start_pose(before)[:3]
-        return self._anchored_on(after, learned, screen, space.config.penalty_on)
+        new, mean2 = self._anchored_on(after, learned, screen, space.config.penalty_on)
+        return replace(new, basis=space.basis), mean2
 
     def _anchored_on(self, task: Task, pose: np.ndarray, screen: str,
                      penalty_on: str = "every") -> tuple[LatentSpace, np.ndarray]:
@@ -391,6 +401,49 @@ def latent_space(grammarizer, z_c: np.ndarray, z_t: np.ndarray, z_g: np.ndarray,
     std = None if spread_poses is None else learnt_spread(grammarizer, z_t, z_g, spread_poses, matched)
     space = LatentSpace(z_c=z_c, decode=decode, penalty=penalty, config=LatentSpaceConfig(std=matched), std=std)
     return screened_space(grammarizer, space, z_t, z_g, screen)
+
+
+def check_basis(basis: str) -> None:
+    """A clear error for a basis that is not a key of :data:`LATENT_BASES`."""
+    if basis not in LATENT_BASES:
+        raise InputError(f"unknown latent basis {basis!r}: choose one of {', '.join(LATENT_BASES)}")
+
+
+def pose_jacobian(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarray, step: float = 1e-2,
+                  position_std: float = PoseSpaceConfig().position_std,
+                  quaternion_std: float = PoseSpaceConfig().quaternion_std) -> np.ndarray:
+    """(7, k) Jacobian of the decoded pose at ``z_c`` by central differences of ``step``, with the position
+    in units of the pose agent's initial std ``position_std`` and the quaternion (on the hemisphere of the
+    pose ``z_c`` decodes to) in units of ``quaternion_std``: one unit is one pose-agent std."""
+    z = np.asarray(z_c, dtype=np.float64).reshape(-1)
+    k = z.size
+    eye = step * np.eye(k)
+    p = np.asarray(decode(np.vstack([z[None] + eye, z[None] - eye, z[None]])), dtype=np.float64).reshape(2 * k + 1, 7)
+    q = p[:, 3:] * np.where(p[:, 3:] @ p[-1, 3:] < 0, -1.0, 1.0)[:, None]  # one hemisphere: q and -q are one rotation
+    scaled = np.concatenate([p[:, :3] / position_std, q / quaternion_std], axis=1)
+    return (scaled[:k] - scaled[k:2 * k]).T / (2 * step)
+
+
+def decoder_basis(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarray, step: float = 1e-2) -> np.ndarray:
+    """(k, k) orthonormal basis of z_C aligned with the decoded pose's sensitivity at the anchor ``z_c``.
+
+    The columns are the right singular vectors of :func:`pose_jacobian` (each pose component in units of
+    the pose agent's initial std), the most pose-sensitive direction first; the directions that leave the
+    pose unchanged to first order come last. Each column's sign makes its largest-magnitude entry
+    positive, so the basis is fixed by the decoder and the anchor alone. No episode is run.
+
+    Why: the decoder mixes position and rotation in every latent coordinate, and at the learnt starts it
+    turns the rotation several times faster along one direction than along another (docs/exploration.md,
+    "The basis of the latent search"). A diagonal explorer over the latent axes can then narrow its spread
+    only in all of them together, and the executed rotation stays spread after the position has converged.
+    In this basis each coordinate moves one pose direction, so each can narrow on its own, as the pose
+    agent's coordinates do.
+    """
+    jac = pose_jacobian(decode, z_c, step)
+    k = jac.shape[1]
+    basis = np.linalg.svd(jac, full_matrices=True)[2].T  # (k, k), columns by falling singular value
+    sign = np.sign(basis[np.abs(basis).argmax(axis=0), np.arange(k)])
+    return basis * np.where(sign == 0, 1.0, sign)[None, :]
 
 
 def with_penalty_on(space: LatentSpace, penalty_on: str) -> LatentSpace:
@@ -575,6 +628,7 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent-spread": lambda world: lambda task: world.latent_space(task, spread="learnt"),
     "latent-pose-like": lambda world: lambda task: world.latent_space(task, spread="pose-like"),
     "latent-gated": lambda world: lambda task: world.latent_space(task, penalty_on="success"),
+    "latent-aligned": lambda world: lambda task: world.latent_space(task, penalty_on="success", basis="decoder"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -599,6 +653,9 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 - ``latent-gated``: ``latent-transfer`` whose eq. (23) reconstruction terms are charged only on episodes
   whose grasp held (``penalty_on="success"``), so that a run without a success yet keeps exploring
   instead of narrowing on its start (:data:`~grammargrasp.explore.base.PENALTY_ON`);
+- ``latent-aligned``: ``latent-gated`` whose explorer adapts its spread along the decoder's pose-sensitive
+  directions at the anchor (:func:`decoder_basis`) rather than along the latent axes; the same initial
+  spread, and the phase-1 basis carried to phase 2 with the policy;
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
@@ -621,6 +678,7 @@ TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-spread": lambda world: world.transferred_latent_space,
     "latent-pose-like": lambda world: world.transferred_latent_space,
     "latent-gated": lambda world: world.transferred_latent_space,
+    "latent-aligned": lambda world: world.transferred_latent_space,
 }
 """Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
 
@@ -687,10 +745,11 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
                  explorer: str = "power", budget: int = 200, seed: int = 0, environment: Environment | None = None,
                  log_path: str | Path | None = None, resume: bool = False, backend: str = "serial",
                  workers: int = 1, stop=None, progress: bool = True,
-                 penalty_on: str = DEFAULT_PENALTY_ON) -> ExploreResult:
+                 penalty_on: str = DEFAULT_PENALTY_ON, basis: str = DEFAULT_LATENT_BASIS) -> ExploreResult:
     """Search grasps of one part with one fingertip; every episode runs in MuJoCo on the true geometry.
     ``penalty_on``: which episodes the latent space charges eq. (23)'s reconstruction terms on
-    (:data:`PENALTY_ON`; no effect in the pose space)."""
+    (:data:`PENALTY_ON`); ``basis``: the axes of the latent explorer (:data:`LATENT_BASES`,
+    :func:`decoder_basis`); neither has an effect in the pose space."""
     from .explore import make_explorer, run
 
     if budget <= 0:
@@ -706,8 +765,11 @@ def explore_part(sample: TargetSample, fingertip: Fingertip, grammarizer, space:
                                    backend="serial")
             with check:
                 p0 = learnt_start(grammarizer, sample, fingertip, env.vector, check.starts_in_collision)[0]
+        check_basis(basis)
         search = with_penalty_on(latent_space(grammarizer, *encode_task(grammarizer, sample, fingertip,
                                                                          env.vector, p0), p0), penalty_on)
+        if basis == "decoder":
+            search = replace(search, basis=decoder_basis(search.decode, search.z_c))
     elif space == "pose":
         search = PoseSpace(PoseSpaceConfig(start=tuple(float(v) for v in p0)))
     else:

@@ -18,6 +18,13 @@ DEFAULT_PENALTY_ON = "success"
 """The rule of ``explore`` and ``sweep`` without ``--penalty-on`` (chosen on the validation split,
 docs/grasp-aware.md)."""
 
+LATENT_BASES = ("axes", "decoder")
+"""The axes along which the latent explorer adapts its spread (``explore --latent-basis``): the latent
+coordinates (the paper), or the decoder's pose-sensitive directions at the anchor
+(``experiments.decoder_basis``)."""
+DEFAULT_LATENT_BASIS = "axes"
+"""The basis of ``explore`` and ``sweep`` without ``--latent-basis``."""
+
 SPLITS = ("train", "val", "test")
 """The autoencoders' splits, in the order of their codes in the datasets."""
 EVAL_SPLITS = (*SPLITS, "all")

@@ -57,6 +57,8 @@ class SweepWorld:
     """Episode cap of each run."""
     penalty_on: str = "every"
     """Which episodes the latent space charges eq. (23)'s reconstruction terms on (``explore --penalty-on``)."""
+    latent_basis: str = "axes"
+    """The axes of the latent explorer (``explore --latent-basis``)."""
 
 
 _GZ: dict = {}
@@ -81,7 +83,8 @@ def run_one(job: tuple[SweepWorld, SweepRun]) -> dict:
     rec = {**asdict(r), "budget": world.budget}
     try:
         res = explore_part(sample, default_fingertip(r.family), _grammarizer(world.weights), r.space, "power",
-                           world.budget, r.seed, progress=False, penalty_on=world.penalty_on)
+                           world.budget, r.seed, progress=False, penalty_on=world.penalty_on,
+                           basis=world.latent_basis)
     except InputError as exc:
         if "no grasp exists" not in str(exc):
             raise

@@ -14,7 +14,7 @@ HELP_TIP = "DATASET.h5:INDEX (a design of a fingertip dataset) or a family name 
 def register(sub: argparse._SubParsersAction) -> None:
     from ..explore import EXPLORERS
     from ..io import UNITS
-    from ..registry import DEFAULT_PENALTY_ON, PART_SPACES, PENALTY_RULES
+    from ..registry import DEFAULT_LATENT_BASIS, DEFAULT_PENALTY_ON, LATENT_BASES, PART_SPACES, PENALTY_RULES
     from ..userparts import TARGET_HELP
     from ..weights import names_help
 
@@ -36,6 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--penalty-on", choices=PENALTY_RULES, default=DEFAULT_PENALTY_ON,
                    help="latent space: charge eq. (23)'s reconstruction terms on every episode (the paper) or "
                    f"only on grasps that held (success; docs/exploration.md) (default {DEFAULT_PENALTY_ON})")
+    p.add_argument("--latent-basis", choices=LATENT_BASES, default=DEFAULT_LATENT_BASIS,
+                   help="latent space: the axes along which PoWER adapts its spread: the latent coordinates (axes) or "
+                   "the decoder's pose-sensitive directions at the start (decoder; docs/exploration.md) "
+                   f"(default {DEFAULT_LATENT_BASIS})")
     p.add_argument("--budget", type=int, default=200, help="most episodes (default 200)")
     p.add_argument("--environment", default=None, help="rh=50,t=20,irr=0,g=9.81 (default: the target's)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -54,6 +58,7 @@ def explore_command(args: argparse.Namespace) -> dict:
     from ..errors import InputError
     from ..experiments import check_graspable, explore_part
     from ..fingertips import resolve_fingertip
+    from ..registry import DEFAULT_LATENT_BASIS
     from ..runfolder import check_same_settings
     from ..training_range import target_size, warn_outside
     from ..userparts import resolve_target
@@ -77,18 +82,19 @@ def explore_command(args: argparse.Namespace) -> dict:
         raise InputError(f"{args.out} already holds a run: pass --resume to continue it, or choose another --out")
     settings = {"target": args.target, "units": args.units, "fingertip": args.fingertip, "space": args.space,
                 "weights": args.weights, "explorer": args.explorer, "budget": args.budget, "seed": args.seed,
-                "penalty_on": args.penalty_on,
+                "penalty_on": args.penalty_on, "latent_basis": args.latent_basis,
                 "environment": None if env is None else list(env.vector) + [env.gravity]}
     settings_file = args.out / "settings.json"
     if args.resume and settings_file.exists():
-        check_same_settings(json.loads(settings_file.read_text()), settings, args.out, "a run",
+        check_same_settings({"latent_basis": DEFAULT_LATENT_BASIS, **json.loads(settings_file.read_text())},
+                            settings, args.out, "a run",
                             "resume with the same settings, or choose another --out")
     args.out.mkdir(parents=True, exist_ok=True)
     if not settings_file.exists() or not args.resume:
         write_json(settings_file, settings, indent=1)
     r = explore_part(sample, tip, grammarizer, args.space, args.explorer, args.budget, args.seed, env, log,
                      resume=args.resume, backend="process" if args.workers > 1 else "serial", workers=args.workers,
-                     penalty_on=args.penalty_on)
+                     penalty_on=args.penalty_on, basis=args.latent_basis)
     result = {"target": sample.source, "fingertip": args.fingertip, "space": args.space, "explorer": args.explorer,
               "budget": args.budget, "seed": args.seed, "episodes": r.episodes, "success_rate": r.success_rate,
               "reached_80pct_at_episode": r.reached_at, "wall_time_s": r.wall_time_s,

@@ -13,7 +13,7 @@ from .argtypes import positive_int
 def register(subparsers: argparse._SubParsersAction) -> None:
     from ..adaptation import SPLITS
     from ..parallel import BACKENDS
-    from ..registry import DEFAULT_PENALTY_ON, PENALTY_RULES
+    from ..registry import DEFAULT_LATENT_BASIS, DEFAULT_PENALTY_ON, LATENT_BASES, PENALTY_RULES
     from ..weights import names_help
 
     p = subparsers.add_parser(
@@ -38,6 +38,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--penalty-on", choices=PENALTY_RULES, default=DEFAULT_PENALTY_ON,
                    help="latent space: charge eq. (23)'s reconstruction terms on every episode or only on grasps "
                    f"that held (explore --penalty-on) (default {DEFAULT_PENALTY_ON})")
+    p.add_argument("--latent-basis", choices=LATENT_BASES, default=DEFAULT_LATENT_BASIS,
+                   help="latent space (explore --latent-basis): the axes along which PoWER adapts its spread: the "
+                   "latent coordinates (axes) or the decoder's pose-sensitive directions at the start (decoder; "
+                   "docs/exploration.md) "
+                   f"(default {DEFAULT_LATENT_BASIS})")
     p.add_argument("--budget", type=positive_int, default=200, help="episode cap of each run (default 200)")
     p.add_argument("--split", choices=SPLITS, default="test",
                    help="which split's parts (default test: parts the weights never saw)")
@@ -57,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from ..checkpoint import read_sidecar
     from ..errors import InputError
     from ..output import strict_json, write_json, write_text
+    from ..registry import DEFAULT_LATENT_BASIS
     from ..runfolder import check_same_settings
     from ..sweep import SweepWorld, paired_line, plan, run_sweep, summarize_sweep, sweep_markdown
 
@@ -73,15 +79,17 @@ def run(args: argparse.Namespace) -> int:
     runs = plan(str(args.targets), training, args.per_class, families, args.seeds, args.split, spaces)
     settings = {"targets": str(args.targets.resolve()), "weights": str(Path(weights).resolve()),
                 "per_class": args.per_class, "families": list(families), "seeds": args.seeds,
-                "budget": args.budget, "split": args.split, "penalty_on": args.penalty_on}
+                "budget": args.budget, "split": args.split, "penalty_on": args.penalty_on,
+                "latent_basis": args.latent_basis}
     sfile = args.out / "settings.json"
     if sfile.exists():
-        check_same_settings(json.loads(sfile.read_text()), settings, args.out, "a sweep",
+        check_same_settings({"latent_basis": DEFAULT_LATENT_BASIS, **json.loads(sfile.read_text())}, settings,
+                            args.out, "a sweep",
                             "rerun with the same settings to go on, or choose another --out")
     else:
         args.out.mkdir(parents=True, exist_ok=True)
         write_json(sfile, settings, indent=2, newline=True)
-    world = SweepWorld(str(args.targets.resolve()), args.weights, args.budget, args.penalty_on)
+    world = SweepWorld(str(args.targets.resolve()), args.weights, args.budget, args.penalty_on, args.latent_basis)
     backend = "serial" if args.workers == 1 and args.backend == "process" else args.backend
     records = run_sweep(world, runs, args.out, backend, args.workers, args.address)
     summary = summarize_sweep(records)

@@ -212,6 +212,12 @@ class LatentSpace:
     Screening biases the executed rollouts towards what the head likes, and PoWER's update then follows
     the head instead of the rewards: on the validation split, screening every batch stalled 25-35 % of
     phase-1 runs below the success threshold, so the default agent screens only its first batch."""
+    basis: np.ndarray | None = None
+    """(k, k) orthonormal columns, or None (the latent axes). With a basis the explorer's parameters are
+    coordinates in it: ``delta = basis @ u``. The search is still over z_C, and an isotropic policy spreads
+    exactly as without it; what changes is the axes along which a diagonal explorer (PoWER) adapts its
+    spread. :func:`~grammargrasp.experiments.decoder_basis` aligns them with the decoded pose's
+    sensitivity (docs/exploration.md, "The basis of the latent search")."""
 
     def __post_init__(self) -> None:
         if self.oversample < 1 or (self.oversample > 1 and self.screen is None):
@@ -229,10 +235,23 @@ class LatentSpace:
                 raise InputError(f"LatentSpace.std must be {z.size} positive finite numbers")
             sd.setflags(write=False)
             object.__setattr__(self, "std", sd)
+        if self.basis is not None:
+            b = np.array(self.basis, dtype=np.float64)
+            if b.shape != (z.size, z.size) or not np.isfinite(b).all() or \
+                    not np.allclose(b.T @ b, np.eye(z.size), atol=1e-6):
+                raise InputError(f"LatentSpace.basis must be a {z.size} x {z.size} matrix with orthonormal columns")
+            b.setflags(write=False)
+            object.__setattr__(self, "basis", b)
 
     @property
     def dim(self) -> int:
         return int(self.z_c.size)
+
+    def delta(self, params: np.ndarray) -> np.ndarray:
+        """(B, k) explorer parameters -> (B, k) perturbations of z_C (``basis @ u`` per row; the same
+        without a basis)."""
+        u = _as_batch(params, self.dim)
+        return u if self.basis is None else u @ self.basis.T
 
     def initial_mean(self) -> np.ndarray:
         return np.zeros(self.dim)
@@ -247,7 +266,7 @@ class LatentSpace:
     def select(self, params: np.ndarray, n: int) -> np.ndarray:
         """Indices (ascending) of the ``n`` rows of ``params`` (B, k) whose z_C + delta the screen scores
         highest (ties to the earlier row); all rows, in order, without a screen. No episode is run."""
-        delta = _as_batch(params, self.dim)
+        delta = self.delta(params)
         if self.screen is None or n >= len(delta):
             return np.arange(min(n, len(delta)))
         scores = np.asarray(self.screen(self.z_c[None, :] + delta), dtype=np.float64).reshape(len(delta))
@@ -261,7 +280,7 @@ class LatentSpace:
         return replace(self, z_c=z, penalty=penalty)
 
     def to_poses(self, params: np.ndarray) -> SpaceSample:
-        delta = _as_batch(params, self.dim)
+        delta = self.delta(params)
         z = self.z_c[None, :] + delta  # (B, k), eq. (21)
         poses = np.asarray(self.decode(z), dtype=np.float64).reshape(len(z), 7)
         if self.penalty is None:
