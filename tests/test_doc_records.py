@@ -395,3 +395,50 @@ def test_the_design_starts_validation_comparison_comes_from_the_committed_record
         md = (tmp_path / start / "compare.md").read_text()
         assert md == (data / "compare.md").read_text()
         assert f"| `{start}` " + md.splitlines()[2] in doc
+
+
+def test_the_aligned_validation_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, `latent-aligned` on the validation split: each adapt row is the report of one set's
+    two committed record files merged; the sweep rows and the run-by-run comparisons come from the sweeps."""
+    import json
+
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+    from grammargrasp.sweep import paired, summarize_sweep
+
+    data = ROOT / "docs" / "data"
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    want = [("latent-aligned", "latent-gated", ("all", "gripper", "target")),
+            ("latent-aligned-carry", "latent-gated", ("all",)),
+            ("latent-aligned", "latent-aligned-carry", ("target",)),
+            ("latent-aligned-rebased", "latent-aligned-carry", ("gripper", "target"))]
+    for seed, set_name in ((0, "1"), (1, "2")):
+        records, settings = merge_runs([data / "val-rebased4" / f"seed{seed}" / "records.jsonl",
+                                        data / "val-aligned4" / f"seed{seed}" / "records.jsonl"])
+        assert settings["split"] == "val" and settings["seed"] == seed and settings["seeds"] == 4
+        table = adaptation_table(summarize(records, baselines=("latent-gated", "latent-aligned-carry")))
+        for cand, base, kinds in want:
+            for kind in kinds:
+                line = next(x for x in table.splitlines() if x.startswith(f"| {cand} vs {base} | {kind} |"))
+                cells = [c.strip() for c in line.strip("|").split("|")]
+                row = f"| {set_name} | `{cand}` vs `{base}` | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |"
+                assert row in doc, row
+
+    def load(name):
+        return [json.loads(x) for x in (data / name / "records.jsonl").read_text().splitlines()]
+
+    aligned, here = load("sweep-val-aligned"), load("sweep-val-gated-here")
+    for records, space, label in ((aligned, "latent", "latent, `--latent-basis decoder`"),
+                                  (here, "latent", "latent, `--latent-basis axes` (`latent-gated`'s search)"),
+                                  (here, "pose", "pose")):
+        a = summarize_sweep(records)["spaces"][space]["all"]
+        row = (f"| {label} | {a['runs']} | {a['reach_rate']:.2f} | {a['median_episodes_to_80']:.0f} | "
+               f"{a['median_episodes_capped']:.0f} |")
+        assert row in doc, row
+    for space, (only_a, only_b), text in (("latent", (8, 0), "**-31.1 episodes [-43.1, -19.3]**"),
+                                          ("pose", (15, 0), "-39.8 episodes [-53.3, -26.9]")):
+        p = paired(aligned, here, "latent", space)
+        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
+        lo, hi = p["interval"]
+        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" in text and text in doc

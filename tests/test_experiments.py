@@ -75,19 +75,19 @@ def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     config = AdaptConfig(phase1_budget=30, phase2_budget=20, stop=StopConfig(window=5, threshold=0.8))
     records = run_protocol(pairs, make_agents(world), world.objective, seeds=[0], config=config,
                            log_dir=files["dir"] / "adapt", progress=False)
-    assert len(records) == 8  # latent-gated, pose, pose-reanchored, pose-learned-start on each pair
+    assert len(records) == 8  # latent-aligned, pose, pose-reanchored, pose-learned-start on each pair
     for r in records:
         assert 1 <= r.phase1.episodes_run <= 30 and 1 <= r.phase2.episodes_run <= 20
         assert len(r.phase1.successes) == r.phase1.episodes_run
         if r.phase1.reached:
             assert r.phase1.reached_at >= 5 and np.mean(r.phase1.successes[r.phase1.reached_at - 5:
                                                                              r.phase1.reached_at]) >= 0.8
-    log = files["dir"] / "adapt" / "latent-gated" / pairs[0].name / "seed0" / "phase1.jsonl"
+    log = files["dir"] / "adapt" / "latent-aligned" / pairs[0].name / "seed0" / "phase1.jsonl"
     lines = log.read_text().splitlines()
     first = json.loads(lines[0])
     assert "quality" in first["outcome"] and len(first["pose"]) == 7
     s = summarize(records)
-    assert set(s["agents"]) == {"latent-gated", "pose", "pose-reanchored", "pose-learned-start"}
+    assert set(s["agents"]) == {"latent-aligned", "pose", "pose-reanchored", "pose-learned-start"}
 
 
 def test_no_feasible_pair_is_a_clear_error(world):
@@ -114,14 +114,13 @@ def test_explore_command_finds_and_writes_the_best_grasp(files, tmp_path):
     again = run_cli("explore", "--target", f"{files['targets']}:0", "--weights", str(files["weights"]), "--out",
                     str(tmp_path / "run"))
     assert again.returncode == 2 and "--resume" in again.stderr
-    aligned = run_cli("explore", "--target", f"{files['targets']}:0", "--fingertip", "flat", "--weights",
-                      str(files["weights"]), "--budget", "20", "--latent-basis", "decoder", "--out",
-                      str(tmp_path / "aligned"))
-    assert aligned.returncode == 0, aligned.stderr
-    assert json.loads((tmp_path / "aligned" / "settings.json").read_text())["latent_basis"] == "decoder"
-    rotated = [json.loads(x) for x in (tmp_path / "aligned" / "episodes.jsonl").read_text().splitlines()]
-    assert rotated[0]["pose"] != charged[0]["pose"]  # the same spread, other axes: other draws
-    np.testing.assert_allclose(np.std([e["params"] for e in rotated[:10]]), np.std([e["params"] for e in charged[:10]]),
+    assert json.loads((tmp_path / "run" / "settings.json").read_text())["latent_basis"] == "decoder"  # the default
+    axes = run_cli("explore", "--target", f"{files['targets']}:0", "--fingertip", "flat", "--weights",
+                   str(files["weights"]), "--budget", "20", "--latent-basis", "axes", "--out", str(tmp_path / "axes"))
+    assert axes.returncode == 0, axes.stderr
+    plain = [json.loads(x) for x in (tmp_path / "axes" / "episodes.jsonl").read_text().splitlines()]
+    assert plain[0]["pose"] != charged[0]["pose"]  # the same spread, other axes: other draws
+    np.testing.assert_allclose(np.std([e["params"] for e in plain[:10]]), np.std([e["params"] for e in charged[:10]]),
                                rtol=0.5)
     other = run_cli("explore", "--target", f"{files['targets']}:7", "--fingertip", "flat", "--weights",
                     str(files["weights"]), "--budget", "20", "--seed", "3", "--out", str(tmp_path / "run"), "--resume")
@@ -150,10 +149,10 @@ def test_adapt_command_writes_records_summary_and_plots_resumes_and_reports(file
     args = _adapt_args(files, tmp_path / "a")
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
-    for agent in ("latent-gated", "pose", "pose-reanchored", "pose-learned-start"):
+    for agent in ("latent-aligned", "pose", "pose-reanchored", "pose-learned-start"):
         assert f"| {agent} | target |" in proc.stdout
-    assert "| latent-gated vs pose | target |" in proc.stdout
-    assert "| latent-gated vs pose-reanchored | target |" in proc.stdout
+    assert "| latent-aligned vs pose | target |" in proc.stdout
+    assert "| latent-aligned vs pose-reanchored | target |" in proc.stdout
     records = (tmp_path / "a" / "records.jsonl").read_text()
     assert len(records.splitlines()) == 4
     for png in ("curves.png", "km.png"):
@@ -704,13 +703,16 @@ def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_
     assert bad.returncode == 2 and "unknown fingertip family spoon" in bad.stderr
     ungated = run_cli(*args, "--penalty-on", "every", "--out", str(tmp_path / "a"))  # not the default: refused
     assert ungated.returncode == 2 and "other settings (penalty_on)" in ungated.stderr
-    aligned = run_cli(*args, "--latent-basis", "decoder", "--out", str(tmp_path / "a"))  # not the default: refused
-    assert aligned.returncode == 2 and "other settings (latent_basis)" in aligned.stderr
+    axes = run_cli(*args, "--latent-basis", "axes", "--out", str(tmp_path / "a"))  # not the default: refused
+    assert axes.returncode == 2 and "other settings (latent_basis)" in axes.stderr
     settings = json.loads((tmp_path / "a" / "settings.json").read_text())
-    del settings["latent_basis"]  # a folder made before the option existed resumes as the latent axes
+    assert settings["latent_basis"] == "decoder"
+    del settings["latent_basis"]  # a folder made before the option existed: it was searched over the latent axes
     (tmp_path / "a" / "settings.json").write_text(json.dumps(settings))
-    old = run_cli(*args, "--workers", "1", "--out", str(tmp_path / "a"))
-    assert old.returncode == 0 and (tmp_path / "a" / "records.jsonl").read_text() == recs, old.stderr
+    legacy = run_cli(*args, "--workers", "1", "--out", str(tmp_path / "a"))
+    assert legacy.returncode == 2 and "other settings (latent_basis)" in legacy.stderr
+    legacy = run_cli(*args, "--latent-basis", "axes", "--workers", "1", "--out", str(tmp_path / "a"))
+    assert legacy.returncode == 0 and (tmp_path / "a" / "records.jsonl").read_text() == recs, legacy.stderr
     pose = run_cli(*args, "--spaces", "pose", "--out", str(tmp_path / "p"))  # the pose runs alone, the same bytes
     assert pose.returncode == 0, pose.stderr
     assert (tmp_path / "p" / "records.jsonl").read_text().splitlines() == [x for x in recs.splitlines()
@@ -812,7 +814,7 @@ def test_reproduce_runs_every_stage_end_to_end_and_resumes(tmp_path):
     times = json.loads((tmp_path / "r" / "stage_times.json").read_text())
     assert list(times) == ["targets", "fingertips", "ae1", "ae2", "grasps", "ae3", "evaluate", "adapt"]
     assert "# grammargrasp reproduction (custom)" in text and "| AE3 | 71.16% |" in text
-    assert "after a change, latent-gated vs pose" in text and "| total |" in text
+    assert "after a change, latent-aligned vs pose" in text and "| total |" in text
     metrics = json.loads((tmp_path / "r" / "ae_metrics.json").read_text())
     assert set(metrics) == {"ae1", "ae2", "ae3"} and 0 <= metrics["ae2"]["iou"] <= 1
     assert reproduce(tiny, tmp_path / "r", workers=1).read_text() == text  # resumed: nothing reruns
@@ -879,12 +881,12 @@ def test_stage_clock_rewrites_a_missing_dataset_uncounted_and_checks_its_bytes(t
         StageClock(tmp_path).run("data", write(b"other bytes"), data)
 
 
-def test_aligned_agent_is_the_gated_agent_in_the_decoders_basis_carried_to_phase_2(world):
-    """latent-aligned: latent-gated's anchor, spread, screen and penalty rule, with its explorer's axes the
-    decoder's pose-sensitive directions at the phase-1 anchor; after either change the policy keeps them."""
+def test_aligned_carry_agent_is_the_gated_agent_in_the_decoders_basis_carried_to_phase_2(world):
+    """latent-aligned-carry: latent-gated's anchor, spread, screen and penalty rule, with its explorer's axes
+    the decoder's pose-sensitive directions at the phase-1 anchor; after either change the policy keeps them."""
     from grammargrasp.experiments import decoder_basis
 
-    agent, ref = make_agents(world, ("latent-aligned", "latent-gated"))
+    agent, ref = make_agents(world, ("latent-aligned-carry", "latent-gated"))
     a = Task(0, 0)
     s1, r1 = agent.space_for(a), ref.space_for(a)
     assert r1.basis is None and s1.config.penalty_on == "success"
@@ -901,3 +903,44 @@ def test_aligned_agent_is_the_gated_agent_in_the_decoders_basis_carried_to_phase
         np.testing.assert_allclose(s2.delta(m2[None])[0], n2, atol=1e-12)
     with pytest.raises(InputError, match="unknown latent basis 'skew'"):
         world.latent_space(a, basis="skew")
+
+
+def test_rebased_aligned_agents_take_the_decoder_basis_of_the_new_anchor_and_keep_the_perturbation(world):
+    """latent-aligned-rebased: after either change the space's basis is the decoder's at its new anchor, and
+    a carried mean is the same perturbation of z_C; latent-aligned does so after a target change only and
+    keeps the phase-1 basis after a gripper change, as latent-aligned-carry does after either."""
+    from grammargrasp.experiments import decoder_basis
+
+    both, target_only, carry = make_agents(world, ("latent-aligned-rebased", "latent-aligned",
+                                                   "latent-aligned-carry"))
+    a = Task(0, 0)
+    s1 = both.space_for(a)
+    np.testing.assert_array_equal(s1.basis, carry.space_for(a).basis)
+    mean = np.random.default_rng(7).normal(0, 0.3, s1.dim)
+    for agent, b, rebased in ((both, Task(0, 1), True), (both, Task(1, 0), True),
+                              (target_only, Task(0, 1), False), (target_only, Task(1, 0), True)):
+        s2, m2 = agent.space_after(a, b, s1, mean)
+        c2, n2 = carry.space_after(a, b, s1, mean)
+        np.testing.assert_array_equal(s2.z_c, c2.z_c)
+        np.testing.assert_array_equal(s2.basis, decoder_basis(s2.decode, s2.z_c) if rebased else s1.basis)
+        np.testing.assert_allclose(s2.delta(m2[None]), c2.delta(n2[None]), atol=1e-12)  # the same perturbation
+    assert not np.array_equal(decoder_basis(s1.decode, s1.z_c), both.space_after(a, Task(1, 0), s1, mean)[0].basis)
+
+
+def test_decoder_sensitivity_reports_falling_singular_values_in_pose_units(world):
+    """bench basis's figures on the tiny model: falling, non-negative singular values, the pose's in pose-agent
+    stds per matched step and the position's in mm, consistent with the Jacobian they come from."""
+    from grammargrasp.calibration import decoder_sensitivity, summarize_sensitivity
+    from grammargrasp.experiments import pose_jacobian
+
+    rows = [decoder_sensitivity(world, Task(i, 0)) for i in range(2)]
+    for r in rows:
+        for key in ("pose_std_per_step", "mm_per_step", "deg_per_step"):
+            v = np.array(r[key])
+            assert np.all(v >= 0) and np.all(np.diff(v) <= 1e-12) and v[0] > 0, (key, v)
+        space = world.latent_space(Task(*r["task"]), penalty_on="success")
+        jac = pose_jacobian(space.decode, space.z_c)
+        assert r["pose_std_per_step"][0] == pytest.approx(np.linalg.norm(jac, 2) * r["matched_std"])
+        assert r["mm_per_step"][0] == pytest.approx(np.linalg.norm(jac[:3], 2) * 10 * r["matched_std"])
+    s = summarize_sensitivity(rows)
+    assert s["tasks"] == 2 and s["pose_ratio_1_to_6_median"] >= 1 and s["rotation_ratio_median"] >= 1

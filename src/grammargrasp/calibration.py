@@ -134,14 +134,14 @@ def decoder_sensitivity(world: TaskWorld, task: Task) -> dict:
 
 def summarize_sensitivity(rows: Sequence[dict]) -> dict:
     """Medians over tasks of :func:`decoder_sensitivity`'s figures and of the ratios that say how unequal
-    the directions are: the strongest pose direction over the sixth, and the strongest rotation over the
-    weakest (and the same for position)."""
+    the directions are: the strongest pose direction over the sixth (the weakest of a latent with fewer
+    than 6 dimensions), and the strongest rotation over the weakest (and the same for position)."""
     def med(key: str) -> list[float]:
         return np.median([r[key] for r in rows], axis=0).tolist()
 
     return {"tasks": len(rows), "pose_std_per_step_median": med("pose_std_per_step"),
             "mm_per_step_median": med("mm_per_step"), "deg_per_step_median": med("deg_per_step"),
-            "pose_ratio_1_to_6_median": float(np.median([r["pose_std_per_step"][0] / r["pose_std_per_step"][5]
-                                                         for r in rows])),
+            "pose_ratio_1_to_6_median": float(np.median([v[0] / v[min(5, len(v) - 1)]
+                                                         for v in (r["pose_std_per_step"] for r in rows)])),
             "rotation_ratio_median": float(np.median([r["deg_per_step"][0] / r["deg_per_step"][2] for r in rows])),
             "position_ratio_median": float(np.median([r["mm_per_step"][0] / r["mm_per_step"][2] for r in rows]))}

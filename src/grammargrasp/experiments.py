@@ -18,6 +18,7 @@ import logging
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -196,7 +197,7 @@ class TaskWorld:
         return replace(space, basis=self._bases[(task, screen, spread, basis)])
 
     def transferred_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
-                                 screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
+                                 screen: str = "first", rebase: tuple[str, ...] = ()) -> tuple[LatentSpace, np.ndarray]:
         """Phase 2's latent space for agent ``latent-transfer``: (space, the policy mean to move to).
 
         When the part stays (a gripper change), the grasp the policy learned on it (its mean, decoded)
@@ -206,13 +207,23 @@ class TaskWorld:
         start with the policy carried over, as the ``latent`` agent does. The rule was chosen on the
         validation split (docs/grasp-aware.md, third version): keeping the grasp helped after gripper
         changes and hurt after target changes.
+
+        A space with a basis (``latent-aligned``) keeps it with the policy, unless the change's kind
+        (``"target"``, ``"gripper"``) is in ``rebase``: then the new space takes the decoder basis at its
+        own anchor (:func:`decoder_basis`), the policy's spread stays with the direction of the same rank,
+        and a carried mean is re-expressed so that it is the same perturbation of z_C.
         """
-        if after.target != before.target:
+        kind = "target" if after.target != before.target else "gripper"
+        if kind == "target":
             new = self.latent_space(after, screen, penalty_on=space.config.penalty_on)
-            return replace(new, basis=space.basis), np.asarray(mean, dtype=np.float64)
-        learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0]
-        new, mean2 = self._anchored_on(after, learned, screen, space.config.penalty_on)
-        return replace(new, basis=space.basis), mean2
+            mean2 = np.asarray(mean, dtype=np.float64)
+        else:
+            learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0]
+            new, mean2 = self._anchored_on(after, learned, screen, space.config.penalty_on)
+        if space.basis is None or kind not in rebase:
+            return replace(new, basis=space.basis), mean2
+        basis = decoder_basis(new.decode, new.z_c)
+        return replace(new, basis=basis), basis.T @ space.delta(mean2[None])[0]
 
     def reanchored_latent_space(self, before: Task, after: Task, space: LatentSpace, mean: np.ndarray,
                                 screen: str = "first") -> tuple[LatentSpace, np.ndarray]:
@@ -629,6 +640,10 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
     "latent-pose-like": lambda world: lambda task: world.latent_space(task, spread="pose-like"),
     "latent-gated": lambda world: lambda task: world.latent_space(task, penalty_on="success"),
     "latent-aligned": lambda world: lambda task: world.latent_space(task, penalty_on="success", basis="decoder"),
+    "latent-aligned-carry": lambda world: lambda task: world.latent_space(task, penalty_on="success",
+                                                                          basis="decoder"),
+    "latent-aligned-rebased": lambda world: lambda task: world.latent_space(task, penalty_on="success",
+                                                                            basis="decoder"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -654,8 +669,13 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
   whose grasp held (``penalty_on="success"``), so that a run without a success yet keeps exploring
   instead of narrowing on its start (:data:`~grammargrasp.explore.base.PENALTY_ON`);
 - ``latent-aligned``: ``latent-gated`` whose explorer adapts its spread along the decoder's pose-sensitive
-  directions at the anchor (:func:`decoder_basis`) rather than along the latent axes; the same initial
-  spread, and the phase-1 basis carried to phase 2 with the policy;
+  directions at the anchor (:func:`decoder_basis`) rather than along the latent axes, with the same initial
+  spread. After a gripper change the policy keeps its basis. After a target change the new space takes
+  the decoder basis at its own anchor, each direction keeping the spread of the direction of the same rank
+  (chosen on the validation split, docs/grasp-aware.md, "Adapting the spread along the decoder's
+  directions");
+- ``latent-aligned-carry``: ``latent-aligned`` that keeps the phase-1 basis after either change;
+- ``latent-aligned-rebased``: ``latent-aligned`` that takes the new anchor's basis after either change;
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
@@ -668,9 +688,10 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 
 Every agent gets the same budget, window, success rule, simulator and initial spread in pose space.
 """
-DEFAULT_AGENTS = ("latent-gated", "pose", "pose-reanchored", "pose-learned-start")
+DEFAULT_AGENTS = ("latent-aligned", "pose", "pose-reanchored", "pose-learned-start")
 """The agents of ``adapt`` without ``--agents``: the latent agent chosen on the validation split
-(docs/grasp-aware.md, "Charging the penalty on held grasps only") and the three pose baselines of the issue."""
+(docs/grasp-aware.md, "Adapting the spread along the decoder's directions") and the three pose baselines of
+the issue."""
 
 TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-transfer": lambda world: world.transferred_latent_space,
@@ -678,7 +699,9 @@ TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-spread": lambda world: world.transferred_latent_space,
     "latent-pose-like": lambda world: world.transferred_latent_space,
     "latent-gated": lambda world: world.transferred_latent_space,
-    "latent-aligned": lambda world: world.transferred_latent_space,
+    "latent-aligned": lambda world: partial(world.transferred_latent_space, rebase=("target",)),
+    "latent-aligned-carry": lambda world: world.transferred_latent_space,
+    "latent-aligned-rebased": lambda world: partial(world.transferred_latent_space, rebase=("gripper", "target")),
 }
 """Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
 

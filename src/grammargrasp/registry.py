@@ -22,8 +22,9 @@ LATENT_BASES = ("axes", "decoder")
 """The axes along which the latent explorer adapts its spread (``explore --latent-basis``): the latent
 coordinates (the paper), or the decoder's pose-sensitive directions at the anchor
 (``experiments.decoder_basis``)."""
-DEFAULT_LATENT_BASIS = "axes"
-"""The basis of ``explore`` and ``sweep`` without ``--latent-basis``."""
+DEFAULT_LATENT_BASIS = "decoder"
+"""The basis of ``explore`` and ``sweep`` without ``--latent-basis`` (chosen on the validation split,
+docs/grasp-aware.md, "Adapting the spread along the decoder's directions")."""
 
 SPLITS = ("train", "val", "test")
 """The autoencoders' splits, in the order of their codes in the datasets."""

@@ -14,18 +14,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .bench_penalty import add_task_args
+
 
 def register_bench(bsub: argparse._SubParsersAction) -> None:
     p = bsub.add_parser("basis", help="the decoded pose's sensitivity per latent direction (training split)",
                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--targets", required=True, type=Path, help="target dataset (.h5)")
-    p.add_argument("--fingertips", required=True, type=Path, help="fingertip dataset (.h5)")
-    p.add_argument("--weights", default=None, help="AE3 checkpoint (default: the shipped weights)")
-    p.add_argument("--tasks", type=int, default=24, help="feasible tasks to measure (default 24)")
-    p.add_argument("--split", default="train", choices=("train", "val"),
-                   help="task pool (default train; the test split is never used to choose a method)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--out", type=Path, default=Path("bench_basis.json"), help="JSON output")
+    add_task_args(p, Path("bench_basis.json"))
     p.set_defaults(func=_run)
 
 

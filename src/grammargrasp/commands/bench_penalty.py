@@ -21,16 +21,21 @@ from pathlib import Path
 def register_bench(bsub: argparse._SubParsersAction) -> None:
     p = bsub.add_parser("penalty", help="eq. (23) penalty scale vs the quality's spread (training split)",
                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_task_args(p, Path("bench_penalty.json"))
+    p.add_argument("--batch", type=int, default=40, help="perturbations per task (default 40)")
+    p.set_defaults(func=_run)
+
+
+def add_task_args(p: argparse.ArgumentParser, out: Path) -> None:
+    """The options of a bench over feasible tasks of a split that may choose a method (not the test split)."""
     p.add_argument("--targets", required=True, type=Path, help="target dataset (.h5)")
     p.add_argument("--fingertips", required=True, type=Path, help="fingertip dataset (.h5)")
     p.add_argument("--weights", default=None, help="AE3 checkpoint (default: the shipped weights)")
     p.add_argument("--tasks", type=int, default=24, help="feasible tasks to measure (default 24)")
-    p.add_argument("--batch", type=int, default=40, help="perturbations per task (default 40)")
     p.add_argument("--split", default="train", choices=("train", "val"),
-                   help="task pool (default train; the test split is never used to choose weights)")
+                   help="task pool (default train; the test split is never used to choose a method)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--out", type=Path, default=Path("bench_penalty.json"), help="JSON output")
-    p.set_defaults(func=_run)
+    p.add_argument("--out", type=Path, default=out, help=f"JSON output (default {out})")
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -58,7 +58,6 @@ def explore_command(args: argparse.Namespace) -> dict:
     from ..errors import InputError
     from ..experiments import check_graspable, explore_part
     from ..fingertips import resolve_fingertip
-    from ..registry import DEFAULT_LATENT_BASIS
     from ..runfolder import check_same_settings
     from ..training_range import target_size, warn_outside
     from ..userparts import resolve_target
@@ -86,7 +85,7 @@ def explore_command(args: argparse.Namespace) -> dict:
                 "environment": None if env is None else list(env.vector) + [env.gravity]}
     settings_file = args.out / "settings.json"
     if args.resume and settings_file.exists():
-        check_same_settings({"latent_basis": DEFAULT_LATENT_BASIS, **json.loads(settings_file.read_text())},
+        check_same_settings({"latent_basis": "axes", **json.loads(settings_file.read_text())},
                             settings, args.out, "a run",
                             "resume with the same settings, or choose another --out")
     args.out.mkdir(parents=True, exist_ok=True)

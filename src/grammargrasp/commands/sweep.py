@@ -62,7 +62,6 @@ def run(args: argparse.Namespace) -> int:
     from ..checkpoint import read_sidecar
     from ..errors import InputError
     from ..output import strict_json, write_json, write_text
-    from ..registry import DEFAULT_LATENT_BASIS
     from ..runfolder import check_same_settings
     from ..sweep import SweepWorld, paired_line, plan, run_sweep, summarize_sweep, sweep_markdown
 
@@ -83,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
                 "latent_basis": args.latent_basis}
     sfile = args.out / "settings.json"
     if sfile.exists():
-        check_same_settings({"latent_basis": DEFAULT_LATENT_BASIS, **json.loads(sfile.read_text())}, settings,
+        check_same_settings({"latent_basis": "axes", **json.loads(sfile.read_text())}, settings,
                             args.out, "a sweep",
                             "rerun with the same settings to go on, or choose another --out")
     else:
