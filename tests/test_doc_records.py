@@ -442,3 +442,51 @@ def test_the_aligned_validation_tables_come_from_the_committed_records():
         assert (p["only_a"], p["only_b"]) == (only_a, only_b)
         lo, hi = p["interval"]
         assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" in text and text in doc
+
+
+def test_the_aligned_held_out_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, `latent-aligned` held out: its records (with `latent-gated` rerun beside it) merged
+    with the tuned-pose experiment's give the doc's agent and improvement rows; the sweeps give its reach
+    figures and run-by-run comparisons, which meet the issue's explore goals."""
+    import json
+
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+    from grammargrasp.sweep import paired, summarize_sweep
+
+    data = ROOT / "docs" / "data"
+    records, settings = merge_runs([data / "adapt-aligned" / "records.jsonl",
+                                    data / "adapt-tuned-pose" / "records.jsonl"])
+    assert len(records) == 1400 and settings["split"] == "test"
+    table = adaptation_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
+                                                           "pose-knn-prior", "latent-gated")))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    rows = [x for x in table.splitlines()
+            if x.startswith(("| latent-aligned |", "| latent-gated |"))
+            or any(x.startswith(f"| latent-aligned vs {b} |") for b in ("pose", "pose-reanchored", "pose-learned-start",
+                                                                        "pose-knn-prior", "latent-gated"))]
+    assert len(rows) == 6 + 15
+    for row in rows:
+        assert row in doc, row
+
+    def load(name):
+        return [json.loads(x) for x in (data / name / "records.jsonl").read_text().splitlines()]
+
+    aligned, here = load("sweep-aligned"), load("sweep-gated-here")
+    a = summarize_sweep(aligned)["spaces"]["latent"]["all"]
+    pose = summarize_sweep(here)["spaces"]["pose"]["all"]
+    assert a["reach_rate"] >= 0.95 and a["median_episodes_capped"] <= pose["median_episodes_capped"]
+    for records_, space, label in ((aligned, "latent", "latent, `--latent-basis decoder` (the default)"),
+                                   (here, "latent", "latent, `--latent-basis axes`"), (here, "pose", "pose")):
+        s = summarize_sweep(records_)["spaces"][space]["all"]
+        row = (f"| {label} | {s['runs']} | {s['reach_rate']:.2f} | {s['median_episodes_to_80']:.0f} | "
+               f"{s['median_episodes_capped']:.0f} |")
+        assert row in doc, row
+    for other, space, (only_a, only_b), text in (
+            (here, "latent", (10, 0), "**-46.7 episodes [-59.9, -33.6]**"),
+            (here, "pose", (8, 1), "-27.4 episodes [-40.7, -13.8]")):
+        p = paired(aligned, other, "latent", space)
+        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
+        lo, hi = p["interval"]
+        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" in text and text in doc

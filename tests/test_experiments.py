@@ -944,3 +944,15 @@ def test_decoder_sensitivity_reports_falling_singular_values_in_pose_units(world
         assert r["mm_per_step"][0] == pytest.approx(np.linalg.norm(jac[:3], 2) * 10 * r["matched_std"])
     s = summarize_sensitivity(rows)
     assert s["tasks"] == 2 and s["pose_ratio_1_to_6_median"] >= 1 and s["rotation_ratio_median"] >= 1
+
+
+def test_the_reopening_agent_is_latent_aligned_with_a_reopening_power(world):
+    from grammargrasp.explore import PoWERConfig
+
+    agent, ref = make_agents(world, ("latent-aligned-reopen", "latent-aligned"))
+    assert agent.explorer_config == PoWERConfig(rule="episodic", reopen_without_signal=True)
+    assert ref.explorer_config is None
+    np.testing.assert_array_equal(agent.space_for(Task(0, 0)).basis, ref.space_for(Task(0, 0)).basis)
+    paper, cmaes = make_agents(world, ("latent-aligned-reopen",), "power_paper")[0], \
+        make_agents(world, ("latent-aligned-reopen",), "cmaes")[0]
+    assert paper.explorer_config.rule == "paper" and cmaes.explorer_config is None

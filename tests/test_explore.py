@@ -419,3 +419,24 @@ def test_in_the_decoder_basis_power_narrows_the_sensitive_direction_and_reaches_
     assert None not in reached["decoder"]
     axes = [300 if r is None else r for r in reached["axes"]]
     assert np.mean(reached["decoder"]) < 0.75 * np.mean(axes), reached
+
+
+@pytest.mark.parametrize("rule", ["episodic", "paper"])
+def test_without_a_preferred_rollout_the_reopening_power_goes_back_to_its_initial_spread(rule):
+    """reopen_without_signal: equal returns (no grasp has held) send the spread back to the initial one; any
+    preferred rollout adapts it as usual; off (the default), equal returns leave the draws' spread."""
+    rng = np.random.default_rng(2)
+    for reopen in (True, False):
+        p = PoWER(np.zeros(4), np.ones(4), PoWERConfig(rule=rule, reopen_without_signal=reopen))
+        p.tell(0.01 * rng.standard_normal((10, 4)), np.linspace(0, 1, 10))  # a signal: the spread narrows
+        narrowed = p.std
+        assert np.all(narrowed < 0.2)
+        p.on_change()  # the memory of the old task goes; the narrowed policy carries over
+        p.tell(p.ask(rng), np.zeros(10))  # every rollout fails alike
+        if reopen:
+            np.testing.assert_array_equal(p.std, np.ones(4))
+        else:
+            assert np.all(p.std < 0.5)
+    p = PoWER(np.zeros(4), np.ones(4), PoWERConfig(rule=rule, reopen_without_signal=True))
+    p.tell(0.01 * rng.standard_normal((10, 4)), np.r_[np.zeros(9), 1.0])  # one success is a signal
+    assert np.all(p.std < 0.2)

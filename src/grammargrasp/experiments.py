@@ -644,6 +644,8 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
                                                                           basis="decoder"),
     "latent-aligned-rebased": lambda world: lambda task: world.latent_space(task, penalty_on="success",
                                                                             basis="decoder"),
+    "latent-aligned-reopen": lambda world: lambda task: world.latent_space(task, penalty_on="success",
+                                                                           basis="decoder"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -676,6 +678,9 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
   directions");
 - ``latent-aligned-carry``: ``latent-aligned`` that keeps the phase-1 basis after either change;
 - ``latent-aligned-rebased``: ``latent-aligned`` that takes the new anchor's basis after either change;
+- ``latent-aligned-reopen``: ``latent-aligned`` whose PoWER sets its spread back to the initial one while no
+  return is preferred (``PoWERConfig.reopen_without_signal``: no grasp has held in the phase yet), so a
+  policy narrowed in phase 1 widens again after a change whose first grasps all fail;
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
@@ -702,18 +707,32 @@ TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-aligned": lambda world: partial(world.transferred_latent_space, rebase=("target",)),
     "latent-aligned-carry": lambda world: world.transferred_latent_space,
     "latent-aligned-rebased": lambda world: partial(world.transferred_latent_space, rebase=("gripper", "target")),
+    "latent-aligned-reopen": lambda world: partial(world.transferred_latent_space, rebase=("target",)),
 }
 """Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
 
 
+POWER_OPTIONS: dict[str, dict] = {"latent-aligned-reopen": {"reopen_without_signal": True}}
+"""Agents whose PoWER differs from the registry's defaults, by name: the PoWERConfig fields they set."""
+
+
 def make_agents(world: TaskWorld, names: tuple[str, ...] | list[str] = DEFAULT_AGENTS,
                 explorer: str = "power") -> list[Agent]:
-    """The named agents of :data:`AGENTS`, each with the same explorer."""
+    """The named agents of :data:`AGENTS`, each with the same explorer (with :data:`POWER_OPTIONS` where the
+    explorer is PoWER)."""
+    from .explore import PoWERConfig
+
     unknown = [n for n in names if n not in AGENTS]
     if unknown or not names:
         raise InputError(f"unknown agent(s) {', '.join(unknown) or '(none given)'}: choose from {', '.join(AGENTS)}")
-    return [Agent(n, AGENTS[n](world), explorer, space_after=TRANSFERS[n](world) if n in TRANSFERS else None)
-            for n in names]
+
+    def config(name: str) -> PoWERConfig | None:
+        if name not in POWER_OPTIONS or not explorer.startswith("power"):
+            return None
+        return PoWERConfig(rule="paper" if explorer == "power_paper" else "episodic", **POWER_OPTIONS[name])
+
+    return [Agent(n, AGENTS[n](world), explorer, explorer_config=config(n),
+                  space_after=TRANSFERS[n](world) if n in TRANSFERS else None) for n in names]
 
 
 # --- one part, one fingertip: what `grammargrasp explore` runs -----------------------------------

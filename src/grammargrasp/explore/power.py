@@ -54,6 +54,11 @@ class PoWERConfig:
     """Least spread, as a fraction of the initial spread, per dimension."""
     std_ceiling: float = 2.0
     """Largest spread, as a multiple of the initial spread, per dimension."""
+    reopen_without_signal: bool = False
+    """When every return being weighted is the same (no rollout preferred, e.g. no grasp has held yet under
+    a penalty charged on held grasps only), set the spread back to its initial value instead of taking
+    the unweighted spread of the draws, so a policy that arrives narrowed (after a task change) widens
+    again until something succeeds (docs/grasp-aware.md, "Re-opening the spread")."""
 
     def __post_init__(self) -> None:
         if self.rule not in RULES:
@@ -134,6 +139,7 @@ class PoWER:
         rewards = np.asarray(rewards, dtype=np.float64).reshape(-1)
         if params.shape != (len(rewards), self._mean.size):
             raise ValueError(f"tell: params {params.shape} do not match rewards {rewards.shape}")
+        weighed = rewards
         if c.rule == "paper":
             self.n_told += len(rewards)
             w = positive_weights(rewards, c.positive, c.epsilon)
@@ -142,11 +148,14 @@ class PoWER:
             new_var = (1 - c.eta) * self._std**2 + c.eta * var_w
         else:
             self._remember(params, rewards)
-            w = positive_weights(np.array(self.memory_rewards), c.positive, c.epsilon)
+            weighed = np.array(self.memory_rewards)
+            w = positive_weights(weighed, c.positive, c.epsilon)
             step, var_w = weighted_step(self._mean, np.array(self.memory_params), w)
             new_mean = self._mean + step
             new_var = var_w
-        if c.adapt_std:
+        if c.reopen_without_signal and np.ptp(weighed) == 0:
+            self._std = self._std0.copy()
+        elif c.adapt_std:
             self._std = np.clip(np.sqrt(new_var), c.std_floor * self._std0, c.std_ceiling * self._std0)
         self._mean = new_mean
 
