@@ -134,6 +134,6 @@ def test_run_order_hands_out_every_latent_agents_runs_first_keeping_the_job_orde
     order = run_order(jobs)
     assert sorted(order, key=jobs.index) == jobs  # a permutation
     latent = [j for j in order if j.agent.startswith("latent")]
-    assert order[:len(latent)] == latent and len(latent) == 8  # latent-aligned and latent, 2 pairs x 2 seeds
+    assert order[:len(latent)] == latent and len(latent) == 8  # latent-aligned-reopen and latent, 2 pairs x 2 seeds
     assert [j.key for j in latent] == [j.key for j in jobs if j.agent.startswith("latent")]
     assert [j.key for j in order[len(latent):]] == [j.key for j in jobs if not j.agent.startswith("latent")]

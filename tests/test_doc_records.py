@@ -490,3 +490,55 @@ def test_the_aligned_held_out_tables_come_from_the_committed_records():
         assert (p["only_a"], p["only_b"]) == (only_a, only_b)
         lo, hi = p["interval"]
         assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" in text and text in doc
+
+
+def test_the_reopen_validation_rows_come_from_the_committed_records():
+    """docs/grasp-aware.md, "Re-opening the spread": each row is the report of one set's three committed record
+    files merged."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for seed, set_name in ((0, "1"), (1, "2")):
+        records, settings = merge_runs([data / d / f"seed{seed}" / "records.jsonl"
+                                        for d in ("val-reopen4", "val-rebased4", "val-aligned4")])
+        assert settings["split"] == "val" and settings["seed"] == seed
+        table = adaptation_table(summarize(records, baselines=("latent-aligned", "latent-gated")))
+        for base, kinds in (("latent-aligned", ("all", "gripper", "target")), ("latent-gated", ("all",))):
+            for kind in kinds:
+                line = next(x for x in table.splitlines()
+                            if x.startswith(f"| latent-aligned-reopen vs {base} | {kind} |"))
+                cells = [c.strip() for c in line.strip("|").split("|")]
+                row = f"| {set_name} | `{base}` | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |"
+                assert row in doc, row
+
+
+def test_the_reopen_held_out_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, `latent-aligned-reopen` held out: its records merged with the two earlier held-out
+    experiments' give the doc's agent and improvement rows, which meet the goals against `pose` after target
+    changes and against `pose-learned-start`, and miss the one against `pose-reanchored`."""
+    import re
+
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    records, settings = merge_runs([data / "adapt-reopen" / "records.jsonl", data / "adapt-aligned" / "records.jsonl",
+                                    data / "adapt-tuned-pose" / "records.jsonl"])
+    assert len(records) == 1600 and settings["split"] == "test"
+    table = adaptation_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
+                                                           "pose-knn-prior", "latent-aligned", "latent-gated")))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    rows = [x for x in table.splitlines() if x.startswith(("| latent-aligned-reopen |", "| latent-aligned-reopen vs "))]
+    assert len(rows) == 3 + 18
+    for row in rows:
+        assert row in doc, row
+
+    def low(baseline: str, kind: str) -> float:
+        line = next(x for x in rows if x.startswith(f"| latent-aligned-reopen vs {baseline} | {kind} |"))
+        return float(re.findall(r"-?\d+\.\d+", line.split("|")[3])[1])
+
+    assert low("pose", "target") > 0 and low("pose-learned-start", "all") > 0 and low("pose-reanchored", "all") < 0

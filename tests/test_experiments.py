@@ -75,19 +75,19 @@ def test_a_tiny_adaptation_run_completes_through_the_simulator(world, files):
     config = AdaptConfig(phase1_budget=30, phase2_budget=20, stop=StopConfig(window=5, threshold=0.8))
     records = run_protocol(pairs, make_agents(world), world.objective, seeds=[0], config=config,
                            log_dir=files["dir"] / "adapt", progress=False)
-    assert len(records) == 8  # latent-aligned, pose, pose-reanchored, pose-learned-start on each pair
+    assert len(records) == 8  # latent-aligned-reopen, pose, pose-reanchored, pose-learned-start on each pair
     for r in records:
         assert 1 <= r.phase1.episodes_run <= 30 and 1 <= r.phase2.episodes_run <= 20
         assert len(r.phase1.successes) == r.phase1.episodes_run
         if r.phase1.reached:
             assert r.phase1.reached_at >= 5 and np.mean(r.phase1.successes[r.phase1.reached_at - 5:
                                                                              r.phase1.reached_at]) >= 0.8
-    log = files["dir"] / "adapt" / "latent-aligned" / pairs[0].name / "seed0" / "phase1.jsonl"
+    log = files["dir"] / "adapt" / "latent-aligned-reopen" / pairs[0].name / "seed0" / "phase1.jsonl"
     lines = log.read_text().splitlines()
     first = json.loads(lines[0])
     assert "quality" in first["outcome"] and len(first["pose"]) == 7
     s = summarize(records)
-    assert set(s["agents"]) == {"latent-aligned", "pose", "pose-reanchored", "pose-learned-start"}
+    assert set(s["agents"]) == {"latent-aligned-reopen", "pose", "pose-reanchored", "pose-learned-start"}
 
 
 def test_no_feasible_pair_is_a_clear_error(world):
@@ -149,10 +149,10 @@ def test_adapt_command_writes_records_summary_and_plots_resumes_and_reports(file
     args = _adapt_args(files, tmp_path / "a")
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
-    for agent in ("latent-aligned", "pose", "pose-reanchored", "pose-learned-start"):
+    for agent in ("latent-aligned-reopen", "pose", "pose-reanchored", "pose-learned-start"):
         assert f"| {agent} | target |" in proc.stdout
-    assert "| latent-aligned vs pose | target |" in proc.stdout
-    assert "| latent-aligned vs pose-reanchored | target |" in proc.stdout
+    assert "| latent-aligned-reopen vs pose | target |" in proc.stdout
+    assert "| latent-aligned-reopen vs pose-reanchored | target |" in proc.stdout
     records = (tmp_path / "a" / "records.jsonl").read_text()
     assert len(records.splitlines()) == 4
     for png in ("curves.png", "km.png"):
@@ -814,7 +814,7 @@ def test_reproduce_runs_every_stage_end_to_end_and_resumes(tmp_path):
     times = json.loads((tmp_path / "r" / "stage_times.json").read_text())
     assert list(times) == ["targets", "fingertips", "ae1", "ae2", "grasps", "ae3", "evaluate", "adapt"]
     assert "# grammargrasp reproduction (custom)" in text and "| AE3 | 71.16% |" in text
-    assert "after a change, latent-aligned vs pose" in text and "| total |" in text
+    assert "after a change, latent-aligned-reopen vs pose" in text and "| total |" in text
     metrics = json.loads((tmp_path / "r" / "ae_metrics.json").read_text())
     assert set(metrics) == {"ae1", "ae2", "ae3"} and 0 <= metrics["ae2"]["iou"] <= 1
     assert reproduce(tiny, tmp_path / "r", workers=1).read_text() == text  # resumed: nothing reruns

@@ -693,10 +693,10 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 
 Every agent gets the same budget, window, success rule, simulator and initial spread in pose space.
 """
-DEFAULT_AGENTS = ("latent-aligned", "pose", "pose-reanchored", "pose-learned-start")
+DEFAULT_AGENTS = ("latent-aligned-reopen", "pose", "pose-reanchored", "pose-learned-start")
 """The agents of ``adapt`` without ``--agents``: the latent agent chosen on the validation split
-(docs/grasp-aware.md, "Adapting the spread along the decoder's directions") and the three pose baselines of
-the issue."""
+(docs/grasp-aware.md, "Adapting the spread along the decoder's directions" and "Re-opening the spread") and
+the three pose baselines of the issue."""
 
 TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-transfer": lambda world: world.transferred_latent_space,

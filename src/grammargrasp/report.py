@@ -72,7 +72,7 @@ def ceiling_table(summary: dict, window: int, goal: float = PAPER["rl_improvemen
     return "\n".join(rows)
 
 
-TABLE_ONE_AGENTS = ("latent-aligned", "latent-gated", "latent-transfer", "latent")
+TABLE_ONE_AGENTS = ("latent-aligned-reopen", "latent-aligned", "latent-gated", "latent-transfer", "latent")
 """The latent agents whose improvement over ``pose`` Table I's RL row shows, the first one present."""
 
 
