@@ -83,6 +83,29 @@ def _signed(figure: str) -> str:
     return f"{v:+.1f} % [{lo:+.1f}, {hi:+.1f}]"
 
 
+def _assert_sweep_rows(doc: str, rows) -> None:
+    """Each (records, space, label) gives the doc's sweep row: runs, reach rate and the two medians."""
+    from grammargrasp.sweep import summarize_sweep
+
+    for records, space, label in rows:
+        a = summarize_sweep(records)["spaces"][space]["all"]
+        row = (f"| {label} | {a['runs']} | {a['reach_rate']:.2f} | {a['median_episodes_to_80']:.0f} | "
+               f"{a['median_episodes_capped']:.0f} |")
+        assert row in doc, row
+
+
+def _held_out_table(folders: tuple[str, ...], baselines: tuple[str, ...], runs: int) -> tuple[str, str]:
+    """(the adapt report's table of the merged held-out records in docs/data/FOLDER, docs/grasp-aware.md)."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    records, settings = merge_runs([ROOT / "docs" / "data" / f / "records.jsonl" for f in folders])
+    assert len(records) == runs and settings["split"] == "test"
+    return (adaptation_table(summarize(records, baselines=baselines)),
+            (ROOT / "docs" / "grasp-aware.md").read_text())
+
+
 @pytest.mark.parametrize("folders, baselines, rows", [
     (["seed0-spread", "seed0-v3", "seed0-reanch"], ("latent", "pose-reanchored"),
      [("1", "latent"), ("1", "pose-reanchored")]),
@@ -324,18 +347,14 @@ def test_the_gated_validation_sweep_figures_come_from_the_committed_records():
     comparison, including the trapped part whose ungated runs never succeeded."""
     import json
 
-    from grammargrasp.sweep import paired, summarize_sweep
+    from grammargrasp.sweep import paired
 
     data = ROOT / "docs" / "data"
     gated, every = ([json.loads(x) for x in (data / d / "records.jsonl").read_text().splitlines()]
                     for d in ("sweep-val-gated", "sweep-val-every"))
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
-    for records, space, label in ((gated, "latent", "latent, `--penalty-on success`"),
-                                  (every, "latent", "latent, `--penalty-on every`"), (every, "pose", "pose")):
-        a = summarize_sweep(records)["spaces"][space]["all"]
-        row = (f"| {label} | {a['runs']} | {a['reach_rate']:.2f} | {a['median_episodes_to_80']:.0f} | "
-               f"{a['median_episodes_capped']:.0f} |")
-        assert row in doc, row
+    _assert_sweep_rows(doc, ((gated, "latent", "latent, `--penalty-on success`"),
+                             (every, "latent", "latent, `--penalty-on every`"), (every, "pose", "pose")))
     p = paired(gated, every, "latent", "latent")
     assert (p["only_a"], p["only_b"]) == (7, 2)
     lo, hi = p["interval"]
@@ -349,18 +368,11 @@ def test_the_gated_held_out_tables_come_from_the_committed_records():
     same pairs) give the doc's agent and improvement rows; the sweeps give its reach figures and comparisons."""
     import json
 
-    from grammargrasp.commands.adapt import merge_runs
-    from grammargrasp.explore import summarize
-    from grammargrasp.report import adaptation_table
     from grammargrasp.sweep import paired, summarize_sweep
 
     data = ROOT / "docs" / "data"
-    records, settings = merge_runs([data / "adapt-gated" / "records.jsonl",
-                                    data / "adapt-tuned-pose" / "records.jsonl"])
-    assert len(records) == 1200 and settings["split"] == "test"
-    table = adaptation_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
-                                                           "pose-knn-prior", "latent-transfer")))
-    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    table, doc = _held_out_table(("adapt-gated", "adapt-tuned-pose"), ("pose", "pose-reanchored", "pose-learned-start",
+                                                                      "pose-knn-prior", "latent-transfer"), 1200)
     rows = [x for x in table.splitlines() if x.startswith(("| latent-gated |", "| latent-gated vs "))]
     assert len(rows) == 18
     for row in rows:
@@ -405,7 +417,7 @@ def test_the_aligned_validation_tables_come_from_the_committed_records():
     from grammargrasp.commands.adapt import merge_runs
     from grammargrasp.explore import summarize
     from grammargrasp.report import adaptation_table
-    from grammargrasp.sweep import paired, summarize_sweep
+    from grammargrasp.sweep import paired
 
     data = ROOT / "docs" / "data"
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
@@ -429,13 +441,9 @@ def test_the_aligned_validation_tables_come_from_the_committed_records():
         return [json.loads(x) for x in (data / name / "records.jsonl").read_text().splitlines()]
 
     aligned, here = load("sweep-val-aligned"), load("sweep-val-gated-here")
-    for records, space, label in ((aligned, "latent", "latent, `--latent-basis decoder`"),
-                                  (here, "latent", "latent, `--latent-basis axes` (`latent-gated`'s search)"),
-                                  (here, "pose", "pose")):
-        a = summarize_sweep(records)["spaces"][space]["all"]
-        row = (f"| {label} | {a['runs']} | {a['reach_rate']:.2f} | {a['median_episodes_to_80']:.0f} | "
-               f"{a['median_episodes_capped']:.0f} |")
-        assert row in doc, row
+    _assert_sweep_rows(doc, ((aligned, "latent", "latent, `--latent-basis decoder`"),
+                             (here, "latent", "latent, `--latent-basis axes` (`latent-gated`'s search)"),
+                             (here, "pose", "pose")))
     for space, (only_a, only_b), text in (("latent", (8, 0), "**-31.1 episodes [-43.1, -19.3]**"),
                                           ("pose", (15, 0), "-39.8 episodes [-53.3, -26.9]")):
         p = paired(aligned, here, "latent", space)
@@ -450,18 +458,11 @@ def test_the_aligned_held_out_tables_come_from_the_committed_records():
     figures and run-by-run comparisons, which meet the issue's explore goals."""
     import json
 
-    from grammargrasp.commands.adapt import merge_runs
-    from grammargrasp.explore import summarize
-    from grammargrasp.report import adaptation_table
     from grammargrasp.sweep import paired, summarize_sweep
 
     data = ROOT / "docs" / "data"
-    records, settings = merge_runs([data / "adapt-aligned" / "records.jsonl",
-                                    data / "adapt-tuned-pose" / "records.jsonl"])
-    assert len(records) == 1400 and settings["split"] == "test"
-    table = adaptation_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
-                                                           "pose-knn-prior", "latent-gated")))
-    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    baselines = ("pose", "pose-reanchored", "pose-learned-start", "pose-knn-prior", "latent-gated")
+    table, doc = _held_out_table(("adapt-aligned", "adapt-tuned-pose"), baselines, 1400)
     rows = [x for x in table.splitlines()
             if x.startswith(("| latent-aligned |", "| latent-gated |"))
             or any(x.startswith(f"| latent-aligned vs {b} |") for b in ("pose", "pose-reanchored", "pose-learned-start",
@@ -477,12 +478,8 @@ def test_the_aligned_held_out_tables_come_from_the_committed_records():
     a = summarize_sweep(aligned)["spaces"]["latent"]["all"]
     pose = summarize_sweep(here)["spaces"]["pose"]["all"]
     assert a["reach_rate"] >= 0.95 and a["median_episodes_capped"] <= pose["median_episodes_capped"]
-    for records_, space, label in ((aligned, "latent", "latent, `--latent-basis decoder` (the default)"),
-                                   (here, "latent", "latent, `--latent-basis axes`"), (here, "pose", "pose")):
-        s = summarize_sweep(records_)["spaces"][space]["all"]
-        row = (f"| {label} | {s['runs']} | {s['reach_rate']:.2f} | {s['median_episodes_to_80']:.0f} | "
-               f"{s['median_episodes_capped']:.0f} |")
-        assert row in doc, row
+    _assert_sweep_rows(doc, ((aligned, "latent", "latent, `--latent-basis decoder` (the default)"),
+                             (here, "latent", "latent, `--latent-basis axes`"), (here, "pose", "pose")))
     for other, space, (only_a, only_b), text in (
             (here, "latent", (10, 0), "**-46.7 episodes [-59.9, -33.6]**"),
             (here, "pose", (8, 1), "-27.4 episodes [-40.7, -13.8]")):
@@ -521,17 +518,9 @@ def test_the_reopen_held_out_tables_come_from_the_committed_records():
     changes and against `pose-learned-start`, and miss the one against `pose-reanchored`."""
     import re
 
-    from grammargrasp.commands.adapt import merge_runs
-    from grammargrasp.explore import summarize
-    from grammargrasp.report import adaptation_table
-
-    data = ROOT / "docs" / "data"
-    records, settings = merge_runs([data / "adapt-reopen" / "records.jsonl", data / "adapt-aligned" / "records.jsonl",
-                                    data / "adapt-tuned-pose" / "records.jsonl"])
-    assert len(records) == 1600 and settings["split"] == "test"
-    table = adaptation_table(summarize(records, baselines=("pose", "pose-reanchored", "pose-learned-start",
-                                                           "pose-knn-prior", "latent-aligned", "latent-gated")))
-    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    table, doc = _held_out_table(("adapt-reopen", "adapt-aligned", "adapt-tuned-pose"),
+                                 ("pose", "pose-reanchored", "pose-learned-start", "pose-knn-prior", "latent-aligned",
+                                  "latent-gated"), 1600)
     rows = [x for x in table.splitlines() if x.startswith(("| latent-aligned-reopen |", "| latent-aligned-reopen vs "))]
     assert len(rows) == 3 + 18
     for row in rows:
