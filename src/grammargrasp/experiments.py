@@ -221,7 +221,7 @@ class TaskWorld:
             learned = space.to_poses(np.asarray(mean, dtype=np.float64)[None]).poses[0]
             new, mean2 = self._anchored_on(after, learned, screen, space.config.penalty_on)
         if space.basis is None or kind not in rebase:
-            return replace(new, basis=space.basis), mean2
+            return (new if new.basis is space.basis else replace(new, basis=space.basis)), mean2
         basis = decoder_basis(new.decode, new.z_c)
         return replace(new, basis=basis), basis.T @ space.delta(mean2[None])[0]
 
