@@ -531,3 +531,26 @@ def test_the_reopen_held_out_tables_come_from_the_committed_records():
         return float(re.findall(r"-?\d+\.\d+", line.split("|")[3])[1])
 
     assert low("pose", "target") > 0 and low("pose-learned-start", "all") > 0 and low("pose-reanchored", "all") < 0
+
+
+def test_the_whitened_validation_rows_come_from_the_committed_records():
+    """docs/grasp-aware.md, "Against pose-reanchored on the validation split": each row is the report of one
+    set's three committed record files merged, with that row's one baseline."""
+    from grammargrasp.commands.adapt import merge_runs
+    from grammargrasp.explore import summarize
+    from grammargrasp.report import adaptation_table
+
+    data = ROOT / "docs" / "data"
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for seed, set_name in ((0, "1"), (1, "2")):
+        records, settings = merge_runs([data / d / f"seed{seed}" / "records.jsonl"
+                                        for d in ("val-whitened4", "val-reopen4", "val-reanchored4")])
+        assert settings["split"] == "val" and settings["seed"] == seed and len(records) == 240
+        for cand, base in (("latent-aligned-reopen", "pose-reanchored"), ("latent-whitened", "latent-aligned-reopen"),
+                           ("latent-whitened", "pose-reanchored")):
+            table = adaptation_table(summarize(records, baselines=(base,)))
+            for kind in ("all", "gripper", "target"):
+                line = next(x for x in table.splitlines() if x.startswith(f"| {cand} vs {base} | {kind} |"))
+                cells = [c.strip() for c in line.strip("|").split("|")]
+                row = f"| {set_name} | `{cand}` vs `{base}` | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |"
+                assert row in doc, row

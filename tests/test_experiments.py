@@ -927,6 +927,33 @@ def test_rebased_aligned_agents_take_the_decoder_basis_of_the_new_anchor_and_kee
     assert not np.array_equal(decoder_basis(s1.decode, s1.z_c), both.space_after(a, Task(1, 0), s1, mean)[0].basis)
 
 
+def test_whitened_agent_is_the_reopening_aligned_agent_with_one_pose_std_per_decoder_direction(world):
+    """latent-whitened: latent-aligned-reopen's anchor, basis, screen, penalty rule, re-open rule and transfer,
+    its initial spread whitened_std in that basis; the whitened spread needs the decoder basis."""
+    from grammargrasp.experiments import POWER_OPTIONS, whitened_std
+
+    agent, ref = make_agents(world, ("latent-whitened", "latent-aligned-reopen"))
+    a = Task(0, 0)
+    s1, r1 = agent.space_for(a), ref.space_for(a)
+    np.testing.assert_array_equal(s1.z_c, r1.z_c)
+    np.testing.assert_array_equal(s1.basis, r1.basis)
+    assert s1.config.penalty_on == r1.config.penalty_on == "success" and s1.oversample == r1.oversample
+    m = r1.initial_std()
+    assert np.ptp(m) == 0  # the reference is isotropic
+    np.testing.assert_array_equal(s1.initial_std(), whitened_std(s1.decode, s1.z_c, s1.basis, m[0]))
+    assert not np.array_equal(s1.initial_std(), m)
+    assert POWER_OPTIONS["latent-whitened"] == POWER_OPTIONS["latent-aligned-reopen"]
+    mean = np.random.default_rng(8).normal(0, 0.3, s1.dim)
+    for b in (Task(0, 1), Task(1, 0)):
+        s2, m2 = agent.space_after(a, b, s1, mean)
+        t2, n2 = ref.space_after(a, b, r1, mean)
+        np.testing.assert_array_equal(s2.z_c, t2.z_c)
+        np.testing.assert_array_equal(s2.basis, t2.basis)
+        np.testing.assert_array_equal(m2, n2)
+    with pytest.raises(InputError, match="decoder basis"):
+        world.latent_space(a, spread="whitened", basis="axes")
+
+
 def test_decoder_sensitivity_reports_falling_singular_values_in_pose_units(world):
     """bench basis's figures on the tiny model: falling, non-negative singular values, the pose's in pose-agent
     stds per matched step and the position's in mm, consistent with the Jacobian they come from."""

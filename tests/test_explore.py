@@ -421,6 +421,35 @@ def test_in_the_decoder_basis_power_narrows_the_sensitive_direction_and_reaches_
     assert np.mean(reached["decoder"]) < 0.75 * np.mean(axes), reached
 
 
+def test_the_whitened_spread_gives_each_pose_direction_one_pose_agent_std():
+    """whitened_std on an affine decoder with a known spectrum: each pose-sensitive basis direction gets
+    1 / its sensitivity (clipped at WHITEN_CLIP x matched), the pose-blind ones keep the matched std, and
+    the decoded draws then spread one pose-agent std along every pose direction, where the isotropic
+    matched std overshoots along the most sensitive one and leaves the others short."""
+    from grammargrasp.experiments import WHITEN_CLIP, decoder_basis, matched_latent_std, whitened_std
+
+    spectrum = (5.0, 2.0, 1.0, 1.0, 1.0, 1.0, 0.5)
+    decode = _mixed_decoder(spectrum=spectrum)
+    z0 = np.zeros(12)
+    b = decoder_basis(decode, z0)
+    matched = matched_latent_std(decode, z0)
+    std = whitened_std(decode, z0, b, matched)
+    want = np.minimum(1.0 / np.array(spectrum), WHITEN_CLIP * matched)
+    np.testing.assert_allclose(std[:7], want, rtol=1e-6)
+    np.testing.assert_array_equal(std[7:], matched)
+    scale = np.array([0.01] * 3 + [0.1] * 4)
+    draws = np.random.default_rng(5).standard_normal((20000, 12))
+    u_svd = np.linalg.svd(np.stack([(decode(b[:, i][None]) - decode(z0[None]))[0] / scale for i in range(12)], 1))[0]
+    for s_, wide in ((std, True), (np.full(12, matched), False)):
+        poses = (decode(draws * s_ @ b.T) - decode(z0[None])) / scale  # in pose-agent stds
+        along = (poses @ u_svd[:, :7]).std(axis=0)  # the spread along each pose direction
+        if wide:
+            np.testing.assert_allclose(along[:7], np.minimum(1.0, WHITEN_CLIP * matched * np.array(spectrum)),
+                                       rtol=0.03)
+        else:
+            assert along[0] > 1.5 and np.all(along[2:] < 0.5)  # too wide along one, short along the rest
+
+
 @pytest.mark.parametrize("rule", ["episodic", "paper"])
 def test_without_a_preferred_rollout_the_reopening_power_goes_back_to_its_initial_spread(rule):
     """reopen_without_signal: equal returns (no grasp has held) send the spread back to the initial one; any

@@ -97,6 +97,7 @@ class TaskWorld:
         self._codes: dict[Task, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._spaces: dict[tuple[Task, str, str], LatentSpace] = {}
         self._bases: dict[tuple, np.ndarray] = {}
+        self._whitened: dict[tuple, np.ndarray] = {}
         self._learnt: dict[Task, np.ndarray] = {}
 
     def target(self, i: int) -> TargetSample:
@@ -180,6 +181,15 @@ class TaskWorld:
         if spread not in SPREADS:
             raise InputError(f"unknown spread {spread!r}: choose one of {', '.join(SPREADS)}")
         check_basis(basis)
+        if spread == "whitened":
+            if basis == "axes":
+                raise InputError("the whitened spread is set along the decoder's directions: use it with the "
+                                 "decoder basis")
+            space = self.latent_space(task, screen, "matched", penalty_on, basis)
+            key = (task, screen, basis)
+            if key not in self._whitened:
+                self._whitened[key] = whitened_std(space.decode, space.z_c, space.basis, space.initial_std()[0])
+            return replace(space, std=self._whitened[key])
         if (task, "none", spread) not in self._spaces:
             poses = self.ranked_starts(task) if spread == "learnt" else None
             self._spaces[(task, "none", spread)] = latent_space(self.grammarizer, *self.encode(task),
@@ -308,10 +318,16 @@ SCREEN_OVERSAMPLE = 4
 SCREEN_BATCHES = {"first": 1, "every": None, "none": 0}
 """Screening modes of the latent agents: batches screened at the start of each phase (None = all)."""
 
-SPREADS = ("matched", "learnt", "pose-like")
+SPREADS = ("matched", "learnt", "pose-like", "whitened")
 """The latent agent's initial spread: matched to the pose agent's in pose space (rotation against the
 quaternion std the pose agent draws with), learnt from the head, or matched with the rotation measured
-as the pose agent's own normalised draws spread (:func:`pose_agent_quaternion_spread`)."""
+as the pose agent's own normalised draws spread (:func:`pose_agent_quaternion_spread`); or, with the
+decoder basis only, ``whitened``: one pose-agent std along each pose-sensitive direction of the basis
+(:func:`whitened_std`)."""
+
+WHITEN_CLIP = 4.0
+""":func:`whitened_std` never sets a direction's spread above this multiple of the matched std: the decoder
+is far from linear beyond it, and a direction that barely moves the pose is not worth a wild step."""
 
 START_PROPOSALS = 64
 """Grasp proposals on the part's exact mesh that the head ranks for the learnt start."""
@@ -455,6 +471,27 @@ def decoder_basis(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarray, s
     basis = np.linalg.svd(jac, full_matrices=True)[2].T  # (k, k), columns by falling singular value
     sign = np.sign(basis[np.abs(basis).argmax(axis=0), np.arange(k)])
     return basis * np.where(sign == 0, 1.0, sign)[None, :]
+
+
+def whitened_std(decode: Callable[[np.ndarray], np.ndarray], z_c: np.ndarray, basis: np.ndarray, matched: float,
+                 clip: float = WHITEN_CLIP, step: float = 1e-2) -> np.ndarray:
+    """(k,) per-coordinate initial std in ``basis`` that spreads the decoded pose one pose-agent std along
+    each pose-sensitive direction (spread ``whitened``).
+
+    With the columns' sensitivities ``s_i = |J b_i|`` (:func:`pose_jacobian`, one unit = one pose-agent
+    std), coordinate i gets ``min(1 / s_i, clip * matched)``; coordinates that leave the pose unchanged to
+    first order (``s_i`` under 5 % of the largest) keep ``matched``. In the decoder basis the columns are the
+    Jacobian's right singular vectors, so to first order the decoded poses then spread exactly as the pose
+    agent's draws do, in position and in rotation alike. The isotropic ``matched`` std stops where the most
+    sensitive direction reaches one std, which leaves the position at about half the pose agent's spread
+    (docs/grasp-aware.md, "Whitening the spread"). No episode is run.
+    """
+    jac = pose_jacobian(decode, z_c, step) @ np.asarray(basis, dtype=np.float64)
+    sens = np.linalg.norm(jac, axis=0)
+    std = np.full(sens.size, float(matched))
+    live = sens > 0.05 * sens.max()
+    std[live] = np.minimum(1.0 / sens[live], clip * matched)
+    return std
 
 
 def with_penalty_on(space: LatentSpace, penalty_on: str) -> LatentSpace:
@@ -646,6 +683,8 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
                                                                             basis="decoder"),
     "latent-aligned-reopen": lambda world: lambda task: world.latent_space(task, penalty_on="success",
                                                                            basis="decoder"),
+    "latent-whitened": lambda world: lambda task: world.latent_space(task, penalty_on="success", basis="decoder",
+                                                                     spread="whitened"),
     "pose": lambda world: world.pose_space,
     "pose-reanchored": lambda world: world.reanchored_pose_space,
     "pose-learned-start": lambda world: world.learned_start_pose_space,
@@ -681,6 +720,10 @@ AGENTS: dict[str, Callable[[TaskWorld], Callable[[Task], SearchSpace]]] = {
 - ``latent-aligned-reopen``: ``latent-aligned`` whose PoWER sets its spread back to the initial one while no
   return is preferred (``PoWERConfig.reopen_without_signal``: no grasp has held in the phase yet), so a
   policy narrowed in phase 1 widens again after a change whose first grasps all fail;
+- ``latent-whitened``: ``latent-aligned-reopen`` whose initial spread is one pose-agent std along each
+  pose-sensitive direction of the decoder basis (:func:`whitened_std`) instead of one isotropic std that stops
+  where the most sensitive direction reaches the pose agent's: its first poses spread as the pose agent's do,
+  in position as well as rotation;
 - ``pose``: the paper's baseline, the raw pose from the top-down prior, which keeps its absolute pose at a
   change;
 - ``pose-reanchored``: the raw pose relative to the task's top-down prior; at a change its mean moves to
@@ -708,11 +751,13 @@ TRANSFERS: dict[str, Callable[[TaskWorld], Callable]] = {
     "latent-aligned-carry": lambda world: world.transferred_latent_space,
     "latent-aligned-rebased": lambda world: partial(world.transferred_latent_space, rebase=("gripper", "target")),
     "latent-aligned-reopen": lambda world: partial(world.transferred_latent_space, rebase=("target",)),
+    "latent-whitened": lambda world: partial(world.transferred_latent_space, rebase=("target",)),
 }
 """Agents whose phase-2 space is built from what phase 1 learned (``Agent.space_after``), by name."""
 
 
-POWER_OPTIONS: dict[str, dict] = {"latent-aligned-reopen": {"reopen_without_signal": True}}
+POWER_OPTIONS: dict[str, dict] = {"latent-aligned-reopen": {"reopen_without_signal": True},
+                                  "latent-whitened": {"reopen_without_signal": True}}
 """Agents whose PoWER differs from the registry's defaults, by name: the PoWERConfig fields they set."""
 
 
