@@ -881,6 +881,22 @@ def test_stage_clock_rewrites_a_missing_dataset_uncounted_and_checks_its_bytes(t
         StageClock(tmp_path).run("data", write(b"other bytes"), data)
 
 
+def test_stage_clock_records_the_blas_kernels_and_names_the_first_runs_on_a_mismatch(tmp_path):
+    # numpy's OpenBLAS picks kernels by CPU; a dataset rewritten on another CPU can differ in its last bits
+    from grammargrasp.commands.reproduce import StageClock, openblas_core
+
+    here = openblas_core()
+    assert here  # numpy's wheels bundle OpenBLAS
+    data = tmp_path / "data.bin"
+    StageClock(tmp_path).run("data", lambda: data.write_bytes(b"first"), data)
+    assert json.loads((tmp_path / "stage_machine.json").read_text()) == {"openblas_core": here}
+    (tmp_path / "stage_machine.json").write_text(json.dumps({"openblas_core": "Penryn"}))
+    data.unlink()
+    with pytest.raises(InputError, match=f"ran {here} kernels here and Penryn in the first run: rerun with "
+                                         "OPENBLAS_CORETYPE=Penryn"):
+        StageClock(tmp_path).run("data", lambda: data.write_bytes(b"second"), data)
+
+
 def test_aligned_carry_agent_is_the_gated_agent_in_the_decoders_basis_carried_to_phase_2(world):
     """latent-aligned-carry: latent-gated's anchor, spread, screen and penalty rule, with its explorer's axes
     the decoder's pose-sensitive directions at the phase-1 anchor; after either change the policy keeps them."""

@@ -96,11 +96,16 @@ class StageClock:
     files carried to another machine without the datasets), the stage is run again without adding to its
     time, and the new file must have the recorded digest: the datasets are deterministic, so anything
     else is an error, not a silent change of the data the later stages use.
+
+    Deterministic means on one machine: numpy's OpenBLAS picks its kernels by CPU, and other kernels
+    change the last bits of an eigendecomposition (the parts' principal inertias). So the first dataset
+    stage also records the kernels it ran with (``OUT/stage_machine.json``), and a mismatch on a machine
+    with other kernels names the ``OPENBLAS_CORETYPE`` that gives the first run's back.
     """
 
     def __init__(self, out: Path, every: float = 30.0) -> None:
         self.times_file, self.clock_file, self.every = out / "stage_times.json", out / "stage_clock.json", every
-        self.outputs_file = out / "stage_outputs.json"
+        self.outputs_file, self.machine_file = out / "stage_outputs.json", out / "stage_machine.json"
         self.times = json.loads(self.times_file.read_text()) if self.times_file.exists() else {}
         self.spent = json.loads(self.clock_file.read_text()) if self.clock_file.exists() else {}
         self.outputs = json.loads(self.outputs_file.read_text()) if self.outputs_file.exists() else {}
@@ -130,6 +135,8 @@ class StageClock:
         if output is not None:
             self.outputs[name] = _digest(Path(output))
             write_json(self.outputs_file, self.outputs, indent=1)
+            if not self.machine_file.exists():
+                write_json(self.machine_file, {"openblas_core": openblas_core()}, indent=1)
         write_json(self.times_file, self.times, indent=1)
         self.spent.pop(name, None)
         write_json(self.clock_file, self.spent, indent=1)
@@ -146,9 +153,27 @@ class StageClock:
 
             write_json(self.outputs_file, self.outputs, indent=1)
         elif got != want:
+            first = json.loads(self.machine_file.read_text()).get("openblas_core") if self.machine_file.exists() \
+                else None
+            here = openblas_core()
+            if first and here and first != here:
+                fix = (f"numpy's OpenBLAS ran {here} kernels here and {first} in the first run: rerun with "
+                       f"OPENBLAS_CORETYPE={first}, or the whole reproduction in a new --out")
+            else:
+                fix = ("the later stages were made from the first; rerun with the first run's library versions and "
+                       f"OpenBLAS kernels (here {here or 'unknown'}: set OPENBLAS_CORETYPE to the first machine's, "
+                       "e.g. Haswell), or the whole reproduction in a new --out")
             raise InputError(f"{output} was written again but differs from the first run's (digest {got[:12]}... "
-                             f"against {want[:12]}...): the later stages were made from the first; rerun the "
-                             "whole reproduction in a new --out, or with the same library versions")
+                             f"against {want[:12]}...): {fix}")
+
+
+def openblas_core() -> str | None:
+    """The kernels numpy's OpenBLAS runs on this machine ("Haswell", "SkylakeX", ...; OPENBLAS_CORETYPE
+    overrides them), or None where that cannot be read."""
+    import numpy  # noqa: F401  (loads the library threadpoolctl looks for)
+    from threadpoolctl import threadpool_info
+
+    return next((i.get("architecture") for i in threadpool_info() if i.get("internal_api") == "openblas"), None)
 
 
 def _digest(path: Path) -> str:
