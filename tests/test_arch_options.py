@@ -285,3 +285,110 @@ def test_train_cli_passes_the_options_through(data: dict[str, Path], tmp_path: P
     assert (t["channels"], t["norm"], t["block"], t["downsample"], t["feature_weight"], t["lr_schedule"]) == (
         [2, 4, 4], "group", "residual", "strided", 1.5, "onecycle")
     assert t["class_weight"] == 0.25
+
+
+# --- AE2's rotation output: a quaternion (the paper's) or two matrix columns ("6d") ------------------------
+
+
+def _unit_quats(n: int, seed: int) -> torch.Tensor:
+    q = F.normalize(torch.randn(n, 4, generator=torch.Generator().manual_seed(seed), dtype=torch.float64), dim=1)
+    return q * torch.where(q[:, :1] < 0, -1.0, 1.0)
+
+
+def test_matrix_quat_inverts_the_rotation_matrix_everywhere_with_finite_gradients() -> None:
+    from grammargrasp.models.layers import matrix_quat, quat_matrix_features, rot6d_matrix
+
+    q = torch.cat([_unit_quats(2000, 0), torch.tensor([[0.0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1],
+                                                       [1e-9, 0.6, 0.8, 0]], dtype=torch.float64)])
+    m = quat_matrix_features(q).reshape(-1, 3, 3)
+    torch.testing.assert_close(matrix_quat(m), q, rtol=0, atol=1e-12)  # each of Shepperd's four ways taken
+    columns = torch.cat([m[..., :, 0], m[..., :, 1]], dim=-1)
+    torch.testing.assert_close(rot6d_matrix(columns), m, rtol=0, atol=1e-12)
+    raw = torch.randn(64, 6, generator=torch.Generator().manual_seed(1), dtype=torch.float64, requires_grad=True)
+    r = rot6d_matrix(raw)
+    torch.testing.assert_close(r @ r.transpose(-1, -2), torch.eye(3, dtype=torch.float64).expand(64, 3, 3),
+                               rtol=0, atol=1e-12)
+    assert torch.allclose(torch.linalg.det(r), torch.ones(64, dtype=torch.float64))
+    matrix_quat(r).sum().backward()
+    assert torch.isfinite(raw.grad).all() and raw.grad.abs().sum() > 0
+
+
+def test_6d_pose_loss_by_hand() -> None:
+    from grammargrasp.models import pose_loss
+
+    truth = torch.tensor([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])  # identity: columns (1,0,0), (0,1,0)
+    exact = torch.tensor([[1.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.5, 2.0, 0.0]])  # 1 off in x; columns fixed by G-S
+    assert pose_loss(exact, truth, "6d").item() == pytest.approx(1.0 / 7.0)
+    turned = torch.tensor([[0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0]])  # 180 deg about z
+    assert pose_loss(turned, truth, "6d").item() == pytest.approx((8.0 / 8.0) / 7.0)  # ||diag(-2,-2,0)||^2 / 8
+    small = 0.01  # about z: ||R - R^||_F^2 / 8 = (1 - cos) / 2, the quaternion term's theta^2 / 4 to first order
+    tilt = torch.tensor([[0.0, 0.0, 0.0, math.cos(small), math.sin(small), 0.0, -math.sin(small), math.cos(small),
+                          0.0]])
+    quat = torch.tensor([[0.0, 0.0, 0.0, math.cos(small / 2), 0.0, 0.0, math.sin(small / 2)]])
+    assert pose_loss(tilt, truth, "6d").item() == pytest.approx(pose_loss(quat, truth).item(), rel=1e-3)
+
+
+def test_a_6d_ae2_trains_saves_reloads_and_decodes_unit_quaternions(data: dict[str, Path], tmp_path: Path) -> None:
+    from grammargrasp import weights
+
+    r = train_ae2(AE2Config(data=str(data["fingertips"]), out=str(tmp_path / "ae2"), epochs=1, latent=8,
+                            pose_latent=3, rotation="6d", **TINY))
+    model, side = ckpt.load_model(r.checkpoint, "ae2")
+    assert model.config.rotation == "6d" and side["training"]["rotation"] == "6d"
+    assert model.pose_decoder[-1].out_features == 9 and math.isfinite(r.best_val_loss)
+    pose = torch.cat([0.02 * torch.randn(5, 3, dtype=torch.float64), _unit_quats(5, 2)], dim=1)
+    with torch.no_grad():
+        n = model.config.grid_n
+        out = model.decode_pose(model.encode(torch.zeros(5, n, n, n, dtype=torch.uint8), pose))
+    assert out.shape == (5, 7) and torch.allclose(out[:, 3:].norm(dim=1), torch.ones(5)) and (out[:, 3] >= 0).all()
+    shipped, _ = weights.load("grasp-aware")  # sidecars older than the option read as the paper's quaternion
+    assert shipped.ae2.config.rotation == "quat" and shipped.ae2.pose_decoder[-1].out_features == 7
+    with pytest.raises(ValueError, match="rotation 'euler'.*quat, 6d"):
+        AE2Config(data="x", rotation="euler")
+
+
+def test_the_6d_output_follows_new_rotations_that_the_quaternion_output_jumps_on() -> None:
+    """The quaternion of a rotation is not a continuous function of it (q and -q, cut where w = 0), so a
+    pose decoder that outputs one must jump somewhere, and new rotations near the jump come back far off;
+    two matrix columns need not jump. The same pose path, data, seed and steps, scored on rotations it
+    was not trained on: the 6d output has the smaller mean error and a much shorter tail."""
+    from grammargrasp.models import FingertipAE, FingertipAEConfig, pose_loss
+
+    def poses(seed: int) -> torch.Tensor:
+        position = 0.02 * torch.randn(1024, 3, generator=torch.Generator().manual_seed(seed), dtype=torch.float64)
+        return torch.cat([position, _unit_quats(1024, seed + 1)], dim=1)
+
+    train, new = poses(3), poses(8)
+    errors = {}
+    for rotation in ("quat", "6d"):
+        torch.manual_seed(0)
+        m = FingertipAE(FingertipAEConfig(channels=(2, 4, 4), hidden=16, pose_hidden=128, rotation=rotation))
+        m.set_normalisation(train[:, :3].mean(0).float(), train[:, :3].std(0).float())
+        opt = torch.optim.Adam([*m.pose_encoder.parameters(), *m.pose_decoder.parameters()], lr=1e-3)
+        g = torch.Generator().manual_seed(5)
+        for step in range(2000):
+            for group in opt.param_groups:
+                group["lr"] = 1e-3 * 0.5 * (1 + math.cos(math.pi * step / 2000))
+            b = train[torch.randint(0, 1024, (128,), generator=g)]
+            loss = pose_loss(m.pose_decoder(m.pose_encoder(m.pose_features(b))), m.normalise_pose(b), rotation)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            out = m.pose_from_raw(m.pose_decoder(m.pose_encoder(m.pose_features(new))))
+        dot = (out[:, 3:].double() * new[:, 3:]).sum(dim=1).abs().clamp(max=1.0)
+        errors[rotation] = torch.rad2deg(2 * torch.acos(dot))
+    quat, six = errors["quat"], errors["6d"]
+    print(f"held-out rotation error, mean / 95th percentile: quat {quat.mean():.1f} / {quat.quantile(0.95):.1f} deg, "
+          f"6d {six.mean():.1f} / {six.quantile(0.95):.1f} deg")  # docs/autoencoders.md quotes them (pytest -s)
+    assert six.mean() < 0.6 * quat.mean(), (six.mean(), quat.mean())  # here 4.4 against 11.1 deg
+    assert six.quantile(0.95) < 0.5 * quat.quantile(0.95), (six.quantile(0.95), quat.quantile(0.95))  # 8.9 / 40.7
+
+
+def test_rotation_is_ae2s_option_only() -> None:
+    args = argparse.Namespace(model="ae1", data="x", fingertips=None, out=None, epochs=1, batch_size=8, latent=None,
+                              lr=1e-3, seed=0, patience=1, threads=None, device="cpu", lr_schedule="constant",
+                              norm="none", block="plain", downsample="maxpool", channels=None, feature_weight=0.0,
+                              class_weight=0.0, rotation="6d")
+    with pytest.raises(InputError, match="--rotation sets AE2's pose decoder: give it to train ae2"):
+        train_cmd.run(args)

@@ -38,6 +38,10 @@ VOXEL_BLOCKS = ("plain", "residual")
 """What each voxel stage holds beyond its conv: nothing (the paper's), or a residual unit of two convs."""
 VOXEL_DOWNSAMPLES = ("maxpool", "strided")
 """How the voxel encoder halves the grid: MaxPool3d(2) after the conv (the paper's), or the conv at stride 2."""
+POSE_ROTATIONS = ("quat", "6d")
+"""What AE2's pose decoder outputs for the rotation (:class:`.models.FingertipAEConfig`): a quaternion (4
+numbers, normalised; the paper's), or the first two columns of the rotation matrix (6 numbers,
+Gram-Schmidt), which unlike a quaternion is a continuous function of the rotation."""
 LR_SCHEDULES = ("constant", "cosine", "onecycle")
 """Learning-rate schedules of the trainings (:func:`.train.loop.lr_at`)."""
 

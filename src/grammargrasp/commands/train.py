@@ -13,7 +13,7 @@ _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_e
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ..registry import LR_SCHEDULES, VOXEL_BLOCKS, VOXEL_DOWNSAMPLES, VOXEL_NORMS
+    from ..registry import LR_SCHEDULES, POSE_ROTATIONS, VOXEL_BLOCKS, VOXEL_DOWNSAMPLES, VOXEL_NORMS
     from ..registry import MODEL_KINDS as KINDS
 
     p = subparsers.add_parser(
@@ -59,6 +59,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--downsample", choices=VOXEL_DOWNSAMPLES, default="maxpool",
                    help="how the voxel encoder halves the grid (ae1, ae2): maxpool (the paper's, default) "
                         "or strided (a stride-2 conv)")
+    p.add_argument("--rotation", choices=POSE_ROTATIONS, default="quat",
+                   help="what AE2's pose decoder outputs for the rotation (ae2): quat (a quaternion, the "
+                        "paper's, default) or 6d (two columns of the rotation matrix, made orthonormal: "
+                        "continuous in the rotation, unlike a quaternion)")
     p.add_argument("--feature-weight", type=float, default=0.0,
                    help="extra BCE weight of the removed material's cells, the machined feature (ae1; "
                         "default 0, every cell alike)")
@@ -123,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
                          "give them to train ae1 / ae2 (AE3 takes those models as they are)")
     if args.model != "ae1" and args.feature_weight:
         raise InputError("--feature-weight weighs AE1's target voxels: give it to train ae1")
+    if args.model != "ae2" and args.rotation != "quat":
+        raise InputError("--rotation sets AE2's pose decoder: give it to train ae2 (AE3 takes AE2 as it is)")
     if args.model != "ae1" and args.class_weight:
         raise InputError("--class-weight trains a class head on AE1's z_T: give it to train ae1")
     try:
@@ -130,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
             cfg, fn = AE1Config(data=args.data, feature_weight=args.feature_weight,
                                       class_weight=args.class_weight, **voxel, **common), train_ae1
         elif args.model == "ae2":
-            cfg, fn = AE2Config(data=args.data, **voxel, **common), train_ae2
+            cfg, fn = AE2Config(data=args.data, rotation=args.rotation, **voxel, **common), train_ae2
         else:
             if not args.fingertips:
                 raise InputError("train ae3 needs --fingertips (the fingertip dataset)")

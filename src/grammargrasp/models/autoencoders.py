@@ -13,9 +13,18 @@ import torch
 from torch import nn
 
 from ..output import config_json
-from ..registry import check_arch
+from ..registry import POSE_ROTATIONS, check_arch
 from ..targets import N_PHYSICAL  # [mass, com_x, com_y, com_z, I1, I2, I3, mu]
-from .layers import VoxelDecoder, VoxelEncoder, check_grid, mlp, quat_canonical, quat_matrix_features
+from .layers import (
+    VoxelDecoder,
+    VoxelEncoder,
+    check_grid,
+    matrix_quat,
+    mlp,
+    quat_canonical,
+    quat_matrix_features,
+    rot6d_matrix,
+)
 
 N_ENVIRONMENT = 3  # [RH %, T degC, irradiance W/m^2]
 N_POSE = 7  # [x, y, z, qw, qx, qy, qz]
@@ -79,10 +88,15 @@ class FingertipAEConfig:
     """Voxel stages: "plain" (the paper's) or "residual" (a residual unit of two convs after each)."""
     downsample: str = "maxpool"
     """How the voxel encoder halves the grid: "maxpool" (the paper's) or "strided" (a stride-2 conv)."""
+    rotation: str = "quat"
+    """What the pose decoder outputs for the rotation: "quat" (a quaternion, the paper's) or "6d" (two
+    columns of the rotation matrix, made orthonormal; :data:`..registry.POSE_ROTATIONS`)."""
 
     def __post_init__(self) -> None:
         check_grid(self.grid_n)
         check_arch(self.norm, self.block, self.downsample)
+        if self.rotation not in POSE_ROTATIONS:
+            raise ValueError(f"rotation {self.rotation!r} (--rotation): choose one of {', '.join(POSE_ROTATIONS)}")
         if not 1 <= self.pose_latent < self.latent:
             raise ValueError(f"pose_latent must be in [1, latent), got {self.pose_latent}/{self.latent}")
 
@@ -179,10 +193,21 @@ class TargetAE(nn.Module):
         return torch.sigmoid(logits), v[:, :N_PHYSICAL], v[:, N_PHYSICAL:]
 
 
+def raw_rotation_size(rotation: str) -> int:
+    """Numbers the pose decoder outputs for the rotation: 4 (quaternion) or 6 (two matrix columns)."""
+    return 4 if rotation == "quat" else 6
+
+
+def raw_quaternion(raw: torch.Tensor, rotation: str) -> torch.Tensor:
+    """The rotation of a raw pose output (B, 3 + 4 or 6) as unit quaternions (B, 4), w >= 0."""
+    return quat_canonical(raw[:, 3:]) if rotation == "quat" else matrix_quat(rot6d_matrix(raw[:, 3:]))
+
+
 class FingertipAE(nn.Module):
     """AE2. F_G = f_CNN(G) (eq. 3), F_p = f_FC(p) (eq. 4), z_G = [F_G, F_p] (eq. 5). The voxel decoder
     reads the F_G slots and the pose decoder the F_p slots, so the pose keeps a fixed place in z_G.
-    f_FC sees the position and the rotation matrix of q; the decoder outputs a quaternion."""
+    f_FC sees the position and the rotation matrix of q; the decoder outputs the position and a quaternion
+    (``rotation`` "quat") or two columns of the rotation matrix ("6d")."""
 
     def __init__(self, config: FingertipAEConfig) -> None:
         super().__init__()
@@ -192,7 +217,7 @@ class FingertipAE(nn.Module):
         self.pose_encoder = mlp([3 + 9, c.pose_hidden, c.pose_hidden, c.pose_latent])
         self.from_latent = nn.Linear(c.shape_latent, c.hidden)
         self.decoder = VoxelDecoder(c.grid_n, c.channels, c.hidden, c.norm, c.block)
-        self.pose_decoder = mlp([c.pose_latent, c.pose_hidden, c.pose_hidden, N_POSE])
+        self.pose_decoder = mlp([c.pose_latent, c.pose_hidden, c.pose_hidden, 3 + raw_rotation_size(c.rotation)])
         _buffers(self, "position", 3)
 
     def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
@@ -216,16 +241,16 @@ class FingertipAE(nn.Module):
         return torch.cat([f_g, f_p], dim=1)  # (B, m_G)
 
     def decode_parts(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """z_G -> voxel logits (B, n, n, n), raw pose output (B, 7): standardised position and an
-        unnormalised quaternion."""
+        """z_G -> voxel logits (B, n, n, n), raw pose output (B, 3 + 4 or 6): standardised position and an
+        unnormalised quaternion, or two unnormalised columns of the rotation matrix ("6d")."""
         k = self.config.shape_latent
         logits = self.decoder(torch.relu(self.from_latent(z[:, :k])))
         return logits, self.pose_decoder(z[:, k:])
 
     def pose_from_raw(self, raw: torch.Tensor) -> torch.Tensor:
-        """Raw pose output (B, 7) -> SI pose with a unit quaternion, w >= 0."""
+        """Raw pose output (B, 3 + 4 or 6) -> SI pose (B, 7) with a unit quaternion, w >= 0."""
         r = raw[:, :3] * self.position_std + self.position_mean
-        return torch.cat([r, quat_canonical(raw[:, 3:])], dim=1)
+        return torch.cat([r, raw_quaternion(raw, self.config.rotation)], dim=1)
 
     def decode_pose(self, z: torch.Tensor) -> torch.Tensor:
         """z_G (B, m_G) -> pose (B, 7); reads only the F_p slots (fast path for the explorer)."""

@@ -139,6 +139,40 @@ def quat_canonical(q: torch.Tensor) -> torch.Tensor:
     return q * sign
 
 
+def rot6d_matrix(x: torch.Tensor) -> torch.Tensor:
+    """(..., 6) two 3-vectors a1, a2 -> (..., 3, 3) the rotation matrix whose first two columns are
+    Gram-Schmidt of them: b1 = a1 / |a1|, b2 = the unit part of a2 orthogonal to b1, b3 = b1 x b2.
+    Every rotation is reached, and the map from a rotation to its 6 numbers is continuous."""
+    a1, a2 = x[..., :3], x[..., 3:6]
+    b1 = a1 / a1.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    a2 = a2 - (b1 * a2).sum(dim=-1, keepdim=True) * b1
+    b2 = a2 / a2.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    return torch.stack([b1, b2, torch.linalg.cross(b1, b2, dim=-1)], dim=-1)
+
+
+def matrix_quat(m: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) rotation matrices -> (..., 4) unit quaternions (w, x, y, z), w >= 0; differentiable.
+
+    Shepperd's method: of the four ways to read q off m, the one whose divisor (4 |w|, 4 |x|, ...) is
+    largest, so none divides by a small number. The square roots' arguments are clamped, so the branches
+    not taken stay finite and pass no NaN into the gradient."""
+    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    def s(v: torch.Tensor) -> torch.Tensor:
+        return 2 * torch.sqrt(v.clamp_min(1e-12))
+    sw, sx, sy, sz = s(1 + m00 + m11 + m22), s(1 + m00 - m11 - m22), s(1 - m00 + m11 - m22), s(1 - m00 - m11 + m22)
+    d21, d02, d10 = m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]
+    a01, a02, a12 = m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1]
+    cands = torch.stack([
+        torch.stack([sw / 4, d21 / sw, d02 / sw, d10 / sw], dim=-1),
+        torch.stack([d21 / sx, sx / 4, a01 / sx, a02 / sx], dim=-1),
+        torch.stack([d02 / sy, a01 / sy, sy / 4, a12 / sy], dim=-1),
+        torch.stack([d10 / sz, a02 / sz, a12 / sz, sz / 4], dim=-1),
+    ], dim=-2)  # (..., 4 ways, 4)
+    way = torch.stack([sw, sx, sy, sz], dim=-1).argmax(dim=-1)  # (...,)
+    q = torch.take_along_dim(cands, way[..., None, None].expand(*way.shape, 1, 4), dim=-2).squeeze(-2)
+    return quat_canonical(q)
+
+
 def quat_matrix_features(q: torch.Tensor) -> torch.Tensor:
     """(..., 4) unit quaternions (w, x, y, z) -> (..., 9) rotation matrix entries, row-major.
 

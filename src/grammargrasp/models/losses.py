@@ -10,6 +10,7 @@ import torch
 import torch.nn.functional as F
 
 from .autoencoders import FingertipAE, FusionAE, TargetAE
+from .layers import quat_matrix_features, rot6d_matrix
 
 Parts = dict[str, torch.Tensor]
 
@@ -24,15 +25,22 @@ def voxel_loss(logits: torch.Tensor, voxels: torch.Tensor, pos_weight: float = 1
     return F.binary_cross_entropy_with_logits(logits, voxels.to(logits.dtype), weight=weight, pos_weight=w)
 
 
-def pose_loss(raw: torch.Tensor, pose_n: torch.Tensor) -> torch.Tensor:
-    """||p - p^||^2 / 7 per sample, batch mean. ``raw`` (B, 7): standardised position and unnormalised
-    quaternion from the pose decoder; ``pose_n`` (B, 7): standardised position and unit quaternion.
-    The decoded quaternion is normalised and compared with the sign nearest to q (q and -q are one
-    rotation), so the loss has no discontinuity at w = 0."""
+def pose_loss(raw: torch.Tensor, pose_n: torch.Tensor, rotation: str = "quat") -> torch.Tensor:
+    """||p - p^||^2 / 7 per sample, batch mean. ``raw`` (B, 3 + 4 or 6): standardised position and the
+    pose decoder's raw rotation (``rotation``: "quat" an unnormalised quaternion, "6d" two columns of the
+    matrix); ``pose_n`` (B, 7): standardised position and unit quaternion.
+    "quat": the decoded quaternion is normalised and compared with the sign nearest to q (q and -q are
+    one rotation), so the loss has no discontinuity at w = 0. "6d": the orthonormalised matrix is compared
+    with q's, ||R - R^||_F^2 / 8, which is (like the quaternion term) about theta^2 / 4 for a small angle
+    theta between them, so the weights of the two outputs mean the same."""
     r_err = (raw[:, :3] - pose_n[:, :3]).square().sum(dim=1)  # (B,)
-    q_hat = raw[:, 3:] / raw[:, 3:].norm(dim=1, keepdim=True).clamp_min(1e-8)  # (B, 4)
     q = pose_n[:, 3:]
-    q_err = torch.minimum((q - q_hat).square().sum(dim=1), (q + q_hat).square().sum(dim=1))
+    if rotation == "6d":
+        m_hat = rot6d_matrix(raw[:, 3:]).flatten(-2)  # (B, 9) row-major
+        q_err = (m_hat - quat_matrix_features(q)).square().sum(dim=1) / 8.0
+    else:
+        q_hat = raw[:, 3:] / raw[:, 3:].norm(dim=1, keepdim=True).clamp_min(1e-8)  # (B, 4)
+        q_err = torch.minimum((q - q_hat).square().sum(dim=1), (q + q_hat).square().sum(dim=1))
     return ((r_err + q_err) / 7.0).mean()
 
 
@@ -67,7 +75,7 @@ def ae2_loss(model: FingertipAE, voxels: torch.Tensor, pose: torch.Tensor, *, po
     z = model.encode(voxels, pose)  # (B, m_G)
     logits, raw = model.decode_parts(z)
     l_vox = voxel_loss(logits, voxels, pos_weight)
-    l_pose = pose_loss(raw, model.normalise_pose(pose))
+    l_pose = pose_loss(raw, model.normalise_pose(pose), model.config.rotation)
     return l_vox + pose_weight * l_pose, {"voxel": l_vox, "pose": l_pose}
 
 
@@ -86,6 +94,6 @@ def ae3_loss(ae3: FusionAE, ae2: FingertipAE, z_gt: torch.Tensor, pose: torch.Te
     l_g = err[:, m_t:].mean()
     z_g_hat = (zn_hat * ae3.z_std + ae3.z_mean)[:, m_t:]  # (B, m_G), AE2 units
     raw = ae2.pose_decoder(z_g_hat[:, ae2.config.shape_latent :])
-    l_pose = pose_loss(raw, ae2.normalise_pose(pose))  # eq. (17)
+    l_pose = pose_loss(raw, ae2.normalise_pose(pose), ae2.config.rotation)  # eq. (17)
     total = l_recon + alpha * (l_g + l_t) + beta * l_pose
     return total, {"recon": l_recon, "latent_t": l_t, "latent_g": l_g, "pose": l_pose}

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..output import config_json
-from ..registry import LR_SCHEDULES, check_arch
+from ..registry import LR_SCHEDULES, POSE_ROTATIONS, check_arch
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -119,10 +119,14 @@ class AE2Config(TrainConfig):
     """Voxel stages "plain" (the paper's) or "residual" (a residual unit after each)."""
     downsample: str = "maxpool"
     """The encoder halves the grid by "maxpool" (the paper's) or a "strided" conv."""
+    rotation: str = "quat"
+    """The pose decoder's rotation output: "quat" (the paper's) or "6d" (two matrix columns)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_arch(self.norm, self.block, self.downsample)
+        if self.rotation not in POSE_ROTATIONS:
+            raise ValueError(f"rotation {self.rotation!r} (--rotation): choose one of {', '.join(POSE_ROTATIONS)}")
 
 
 TUNE_POSE = ("none", "encoder", "path")

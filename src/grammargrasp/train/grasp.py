@@ -128,7 +128,7 @@ def _fit_pose_path(ae2, poses: torch.Tensor, steps: int, batch: int, generator: 
         rows = torch.randint(0, len(poses), (batch,), generator=generator)
         p = poses[rows]
         raw = ae2.pose_decoder(ae2.pose_encoder(ae2.pose_features(p)))
-        loss = pose_loss(raw, ae2.normalise_pose(p))
+        loss = pose_loss(raw, ae2.normalise_pose(p), ae2.config.rotation)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -206,7 +206,7 @@ def _recon_terms(ae3, ae2, z_c: torch.Tensor, zgt: torch.Tensor, true_pose: torc
     m_t = ae3.config.target_latent
     zg_hat = (zn_hat * ae3.z_std + ae3.z_mean)[:, m_t:]
     return {"recon": err.mean(), "latent_t": err[:, :m_t].mean(), "latent_g": err[:, m_t:].mean(),
-            "pose": pose_loss(ae2.pose_decoder(zg_hat[:, k_g:]), true_pose)}
+            "pose": pose_loss(ae2.pose_decoder(zg_hat[:, k_g:]), true_pose, ae2.config.rotation)}
 
 
 def _weigh(cfg: AE3Config, t: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -288,7 +288,8 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
         if tune:  # AE2's own pose round trip stays exact: F_p must still decode to the pose without AE3
             m_t = ae3.config.target_latent
             p_all = g.pose[rows].to(dev)
-            extra["pose_path"] = pose_loss(ae2.pose_decoder(zgt[:, m_t + k_g:]), ae2.normalise_pose(p_all))
+            extra["pose_path"] = pose_loss(ae2.pose_decoder(zgt[:, m_t + k_g:]), ae2.normalise_pose(p_all),
+                                           ae2.config.rotation)
             total = total + cfg.pose_path_weight * extra["pose_path"]
         return total, {**parts, "head": l_head, "quality": l_qual, **extra}
 

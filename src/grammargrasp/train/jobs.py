@@ -130,7 +130,8 @@ def _ae2_job(cfg: AE2Config, data: FingertipArrays, dev: torch.device, g_init: t
     tr, va = sp["train"], sp["val"]
     model = fresh_model(FingertipAEConfig(grid_n=data.grid_n, latent=cfg.latent or 48, pose_latent=cfg.pose_latent,
                                           channels=cfg.channels, hidden=cfg.hidden, norm=cfg.norm,
-                                          block=cfg.block, downsample=cfg.downsample), g_init)
+                                          block=cfg.block, downsample=cfg.downsample, rotation=cfg.rotation),
+                         g_init)
     mean, std = standardiser(data.pose[tr, :3])
     model.set_normalisation(mean, std)
     model.to(dev)
