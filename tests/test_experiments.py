@@ -881,6 +881,18 @@ def test_stage_clock_rewrites_a_missing_dataset_uncounted_and_checks_its_bytes(t
         StageClock(tmp_path).run("data", write(b"other bytes"), data)
 
 
+def test_stage_clock_leaves_a_missing_dataset_unwritten_when_no_stage_left_reads_it(tmp_path):
+    from grammargrasp.commands.reproduce import StageClock
+
+    data, calls = tmp_path / "grasps.h5", []
+    StageClock(tmp_path).run("grasps", lambda: (calls.append(1), data.write_bytes(b"grasps")), data)
+    data.unlink()
+    StageClock(tmp_path).run("grasps", lambda: calls.append(2), data, needed=False)  # AE3 already trained
+    assert calls == [1] and not data.exists()
+    StageClock(tmp_path).run("grasps", lambda: (calls.append(3), data.write_bytes(b"grasps")), data)
+    assert calls == [1, 3] and data.read_bytes() == b"grasps"  # needed again: written and checked
+
+
 def test_stage_clock_records_the_blas_kernels_and_names_the_first_runs_on_a_mismatch(tmp_path):
     # numpy's OpenBLAS picks kernels by CPU; a dataset rewritten on another CPU can differ in its last bits
     from grammargrasp.commands.reproduce import StageClock, openblas_core

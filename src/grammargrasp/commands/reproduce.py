@@ -110,10 +110,17 @@ class StageClock:
         self.spent = json.loads(self.clock_file.read_text()) if self.clock_file.exists() else {}
         self.outputs = json.loads(self.outputs_file.read_text()) if self.outputs_file.exists() else {}
 
-    def run(self, name: str, fn, output: Path | None = None) -> None:
+    def run(self, name: str, fn, output: Path | None = None, needed: bool = True) -> None:
+        """Run stage ``name`` (``fn``) unless it is done; ``output``: the dataset it writes. ``needed``: whether
+        a stage still to run reads that dataset; if not, a finished stage's missing dataset is not written
+        again (the grasps once AE3 is trained, say)."""
         from ..output import write_json
 
         if name in self.times:
+            if output is not None and not Path(output).exists() and not needed:
+                print(f"[{name}] done before ({self.times[name]:.0f} s); {Path(output).name} is gone and no stage "
+                      "left reads it: not written again", flush=True)
+                return
             if output is not None and not Path(output).exists():
                 print(f"[{name}] done before ({self.times[name]:.0f} s) but {Path(output).name} is gone: "
                       "writing it again (not counted)", flush=True)
@@ -232,7 +239,7 @@ def reproduce(scale_name: str | Scale, out: Path, seed: int = 0, workers: int = 
     grasps = out / "grasps.h5"
     stage("grasps", lambda: generate_grasps(grasps, GraspDataConfig(
         targets=str(targets.resolve()), fingertips=str(tips.resolve()), pairs=s.grasp_pairs,
-        candidates=s.grasp_candidates), seed, workers=workers), grasps)
+        candidates=s.grasp_candidates), seed, workers=workers), grasps, needed="ae3" not in times)
     stage("ae3", lambda: train("ae3", train_ae3, AE3Config(data=str(targets), fingertips=str(tips),
                                                            ae1=str(runs["ae1"]), ae2=str(runs["ae2"]),
                                                            grasps=str(grasps), out=str(runs["ae3"]),
