@@ -554,3 +554,48 @@ def test_the_whitened_validation_rows_come_from_the_committed_records():
                 cells = [c.strip() for c in line.strip("|").split("|")]
                 row = f"| {set_name} | `{cand}` vs `{base}` | {kind} | {_signed(cells[2])} | {_signed(cells[4])} |"
                 assert row in doc, row
+
+
+def test_the_full_reproductions_autoencoder_rows_come_from_its_committed_metrics():
+    """docs/autoencoders.md, "Longer training": the 50-epoch rows are the reproduction's evaluate stage."""
+    import json
+
+    m = json.loads((ROOT / "docs" / "data" / "reproduce-full" / "ae_metrics.json").read_text())
+    a1, a2, a3 = m["ae1"], m["ae2"], m["ae3"]
+    assert all(v["split"] == "test" for v in m.values())
+    rows = [
+        f"| AE1, 50 epochs | {a1['iou']:.3f} | {a1['bbox_fill_iou']:.3f} | {a1['feature_iou']:.3f} | "
+        f"{a1['probe_class_accuracy']:.3f} ({a1['probe_constant_accuracy']:.3f}) | "
+        f"{100 * a1['mass_rel_error']:.1f} % / {a1['com_error_mm']:.2f} mm | |",
+        f"| AE2, 50 epochs | {a2['iou']:.3f} | | | | | {a2['pose_error_mm']:.2f} mm, {a2['pose_error_deg']:.2f} deg "
+        f"(medians {a2['pose_error_mm_median']:.2f} mm, {a2['pose_error_deg_median']:.2f} deg) |",
+        f"| AE3 end to end, 50-epoch AE1/AE2 + 4,000 grasp pairs | {a3['target_iou']:.3f} | "
+        f"{a3['target_bbox_fill_iou']:.3f} | {a3['target_feature_iou']:.3f} | {a3['z_c_probe_class_accuracy']:.3f} "
+        f"({a3['z_c_probe_constant_accuracy']:.3f}) | {100 * a3['target_mass_rel_error']:.1f} % / "
+        f"{a3['target_com_error_mm']:.2f} mm | {a3['pose_error_mm']:.2f} mm, {a3['pose_error_deg']:.1f} deg |",
+    ]
+    doc = (ROOT / "docs" / "autoencoders.md").read_text()
+    for row in rows:
+        assert row in doc, row
+    assert f"AE3's latent accuracy is {a3['latent_accuracy']:.3f}" in doc
+
+
+def test_the_full_reproductions_report_comes_from_its_committed_records():
+    """docs/data/reproduce-full/report.md: Table I and the adaptation table rebuilt from the committed
+    evaluate metrics and the 800 adaptation records (no simulation)."""
+    import json
+
+    from grammargrasp.commands.reproduce import table_one_figures
+    from grammargrasp.explore import summarize
+    from grammargrasp.explore.adapt import read_records
+    from grammargrasp.report import adaptation_table, table_one
+
+    d = ROOT / "docs" / "data" / "reproduce-full"
+    records = read_records(d / "adapt" / "records.jsonl")
+    assert len(records) == 800  # 20 pairs of each change x 5 seeds x 4 agents
+    summary = summarize(records)
+    report = (d / "report.md").read_text()
+    assert adaptation_table(summary) in report
+    assert table_one(table_one_figures(json.loads((d / "ae_metrics.json").read_text())), summary) in report
+    times = json.loads((d / "state" / "stage_times.json").read_text())
+    assert f"| total | {sum(times.values()):.0f} |" in report

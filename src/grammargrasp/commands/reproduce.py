@@ -200,6 +200,15 @@ def _digest(path: Path) -> str:
     return h.hexdigest()
 
 
+def table_one_figures(m: dict) -> dict:
+    """The ``evaluate`` stage's metrics (``ae_metrics.json``) -> the figures :func:`..report.table_one` reads."""
+    return {"ae1_accuracy": 100 * m["ae1"]["accuracy"], "ae1_iou": m["ae1"]["iou"],
+            "ae2_accuracy": 100 * m["ae2"]["accuracy"], "ae2_iou": m["ae2"]["iou"],
+            "ae2_pose_mm": m["ae2"]["pose_error_mm"], "ae2_pose_deg": m["ae2"]["pose_error_deg"],
+            "ae3_accuracy": 100 * m["ae3"]["latent_accuracy"], "ae3_iou": m["ae3"]["target_iou"],
+            "ae3_pose_mm": m["ae3"]["pose_error_mm"], "ae3_pose_deg": m["ae3"]["pose_error_deg"]}
+
+
 def reproduce(scale_name: str | Scale, out: Path, seed: int = 0, workers: int = 2, backend: str | None = None,
               address: str | None = None) -> Path:
     """Run (or resume) every stage into ``out`` and write ``out/report.md``; returns its path.
@@ -265,11 +274,7 @@ def reproduce(scale_name: str | Scale, out: Path, seed: int = 0, workers: int = 
     stage("adapt", adapt)
     m = json.loads(metrics_file.read_text())
     summary = json.loads((out / "adapt" / "summary.json").read_text())
-    ae = {"ae1_accuracy": 100 * m["ae1"]["accuracy"], "ae1_iou": m["ae1"]["iou"],
-          "ae2_accuracy": 100 * m["ae2"]["accuracy"], "ae2_iou": m["ae2"]["iou"],
-          "ae2_pose_mm": m["ae2"]["pose_error_mm"], "ae2_pose_deg": m["ae2"]["pose_error_deg"],
-          "ae3_accuracy": 100 * m["ae3"]["latent_accuracy"], "ae3_iou": m["ae3"]["target_iou"],
-          "ae3_pose_mm": m["ae3"]["pose_error_mm"], "ae3_pose_deg": m["ae3"]["pose_error_deg"]}
+    ae = table_one_figures(m)
     adapt_md = (out / "adapt" / "adapt.md").read_text().split("\n", 2)[2]
     total = sum(times.values())
     lines = [f"# grammargrasp reproduction ({scale_name})", "",
