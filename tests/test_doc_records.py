@@ -599,3 +599,17 @@ def test_the_full_reproductions_report_comes_from_its_committed_records():
     assert table_one(table_one_figures(json.loads((d / "ae_metrics.json").read_text())), summary) in report
     times = json.loads((d / "state" / "stage_times.json").read_text())
     assert f"| total | {sum(times.values()):.0f} |" in report
+
+
+def test_the_ae2_rotation_screen_comes_from_the_committed_runs():
+    """docs/autoencoders.md, "AE2's rotation output, screened": rebuilt from each variant's committed files."""
+    import json
+
+    from grammargrasp.report import ablation_table
+
+    folder = ROOT / "docs" / "data" / "ablation-ae2"
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert [v["name"] for v in manifest["variants"]] == ["quat-constant", "quat-cosine", "6d-constant", "6d-cosine"]
+    assert ablation_table(folder, "ae2") in (ROOT / "docs" / "autoencoders.md").read_text()
+    n = {json.loads((folder / v["name"] / "eval.json").read_text())["n_samples"] for v in manifest["variants"]}
+    assert len(n) == 1  # every variant scored on the same held-out samples

@@ -98,21 +98,38 @@ def table_one(ae: dict, summary: dict | None) -> str:
     return "\n".join(rows)
 
 
-def ablation_table(folder: str | Path) -> str:
+def _ae1_cells(ev: dict) -> str:
+    return (f"{ev['iou']:.3f} | {ev['iou_above_bbox_fill']:+.3f} | {ev['feature_iou']:.3f} "
+            f"| {ev['probe_class_accuracy']:.3f} | {100 * ev['mass_rel_error']:.1f} % | {ev['com_error_mm']:.2f} mm")
+
+
+def _ae2_cells(ev: dict) -> str:
+    return (f"{ev['iou']:.3f} | {ev['pose_error_mm']:.2f} mm ({ev['pose_error_mm_median']:.2f}) "
+            f"| {ev['pose_error_deg']:.2f} deg ({ev['pose_error_deg_median']:.2f})")
+
+
+ABLATION_COLUMNS = {
+    "ae1": (("test IoU", "above box fill", "feature IoU", "probe accuracy", "mass error", "COM error"), _ae1_cells),
+    "ae2": (("test IoU", "position error (median)", "rotation error (median)"), _ae2_cells),
+}
+"""The held-out columns of :func:`ablation_table` for each model kind, and how a row's eval.json fills them."""
+
+
+def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
     """Markdown: one row per variant of an autoencoder ablation kept in ``folder``.
 
     ``folder/manifest.json`` lists the variants in order (``{"variants": [{"name", "flags"}, ...],
     "data", "epochs"}``); each variant's folder holds what its two commands wrote: ``log.csv`` of
-    `train ae1` (its ``seconds`` column gives the training time), ``train.json`` (its ``--json``) and
-    ``eval.json`` (`evaluate ae1 --split test --json`)."""
+    `train KIND` (its ``seconds`` column gives the training time), ``train.json`` (its ``--json``) and
+    ``eval.json`` (`evaluate KIND --split test --json`); ``kind`` picks the columns (:data:`ABLATION_COLUMNS`)."""
     import csv
     import json
 
     root = Path(folder)
     manifest = json.loads((root / "manifest.json").read_text())
-    rows = ["| variant | flags | best epoch / run | training, min | test IoU | above box fill | feature IoU "
-            "| probe accuracy | mass error | COM error |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    names, cells = ABLATION_COLUMNS[kind]
+    rows = ["| variant | flags | best epoch / run | training, min | " + " | ".join(names) + " |",
+            "| --- | --- | --- | --- | " + " | ".join("---" for _ in names) + " |"]
     for v in manifest["variants"]:
         d = root / v["name"]
         train = json.loads((d / "train.json").read_text())
@@ -121,7 +138,5 @@ def ablation_table(folder: str | Path) -> str:
             minutes = sum(float(r["seconds"]) for r in csv.DictReader(f)) / 60
         flags = f"`{v['flags']}`" if v["flags"] else "(the paper's)"
         rows.append(f"| {v['name']} | {flags} | {train['best_epoch']} / {train['epochs_run']} | {minutes:.1f} "
-                    f"| {ev['iou']:.3f} | {ev['iou_above_bbox_fill']:+.3f} | {ev['feature_iou']:.3f} "
-                    f"| {ev['probe_class_accuracy']:.3f} | {100 * ev['mass_rel_error']:.1f} % "
-                    f"| {ev['com_error_mm']:.2f} mm |")
+                    f"| {cells(ev)} |")
     return "\n".join(rows)
