@@ -287,6 +287,30 @@ def test_fixed_pad_baseline_uses_the_same_objective(files):
     assert np.array_equal(r.first.pose, r.start_pose)
 
 
+def test_compare_at_equal_episodes_gives_the_design_its_own_budget(files):
+    """--design-budget: the design searches its own number of candidates, the families and the random design
+    keep --budget, the records say so and the report names both budgets."""
+    from grammargrasp.design.compare import CompareConfig, compare_part, report_markdown, summarize
+
+    w = str(files["masked"].checkpoint)
+    cfg = CompareConfig(str(files["targets"]), str(files["fingertips"]), w, "val", design=DesignConfig(budget=1),
+                        design_budget=3)
+    assert cfg.design_search.budget == 3 and cfg.design.budget == 1 and cfg.to_json()["design_budget"] == 3
+    assert "design_budget" not in CompareConfig(str(files["targets"]), str(files["fingertips"]), w).to_json()
+    rec, _ = compare_part((cfg, 0, 0))
+    assert rec["graspable"]
+    assert rec["design"]["candidates"] == 3 and rec["random"]["candidates"] == 1
+    assert {f["candidates"] for f in rec["families"].values()} == {1}
+    s = summarize([rec])
+    assert s["mean_candidates"] == {"design": 3.0, "family": 1.0}
+    assert "the design searched 3 candidates per part" in report_markdown(s)
+    same, _ = compare_part((CompareConfig(str(files["targets"]), str(files["fingertips"]), w, "val",
+                                          design=DesignConfig(budget=1)), 0, 0))
+    assert "mean_candidates" not in summarize([same]) and "Budgets differ" not in report_markdown(summarize([same]))
+    with pytest.raises(InputError, match="design-budget"):
+        CompareConfig(str(files["targets"]), str(files["fingertips"]), w, design_budget=0)
+
+
 @pytest.mark.slow
 def test_design_cli_writes_files_that_grasp_reloads_and_compare_resumes(files, tmp_path):
     from conftest import run_cli

@@ -25,6 +25,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--parts", type=positive_int, help="only the first N parts of the stratified order (default all)")
     p.add_argument("--budget", type=positive_int, default=40,
                    help="candidates per search (the design, each family, the random design; default 40)")
+    p.add_argument("--design-budget", type=positive_int,
+                   help="candidates of the design's own search, if not --budget: e.g. 8 x --budget, the "
+                        "candidates the eight families share, for a comparison at equal episodes (default: "
+                        "--budget)")
     p.add_argument("--starts", choices=DESIGN_STARTS, default="proposal",
                    help="where the design search starts: proposal (AE3's masked completion, default) or families "
                         "(the proposal and the 8 families' pads encoded beside the part are the first 9 "
@@ -52,7 +56,7 @@ def _main(args: argparse.Namespace) -> int:
             raise InputError("design-compare needs --targets and --fingertips (or --report RECORDS.jsonl)")
         cfg = CompareConfig(args.targets, args.fingertips, args.weights, args.split, args.parts, args.seed,
                             DesignConfig(budget=args.budget, explorer=args.explorer, seed=args.seed,
-                            starts=args.starts))
+                            starts=args.starts), design_budget=args.design_budget)
         records = run_compare(cfg, args.out, args.workers)
     args.out.mkdir(parents=True, exist_ok=True)
     s = report(records, args.out)

@@ -1,7 +1,8 @@
 """``grammargrasp design-compare``: designed fingertips against the families and a random dataset design.
 
 For every part of a split (one sample per part, stratified over the classes, parts the hand cannot
-open around skipped), on the same robust objective, budget and explorer:
+open around skipped), on the same robust objective, budget and explorer (the design's own budget can be
+set apart, ``design_budget``, to match the candidates the eight families share):
 
 - ``design``: :func:`.search.design_part` (the masked AE3's proposal, explored over z_C);
 - each of the 8 families' reference designs, its pose explored from its own learnt start
@@ -21,7 +22,7 @@ import json
 import logging
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -52,16 +53,30 @@ class CompareConfig:
     """Seed of the random designs' draw."""
     design: DesignConfig = field(default_factory=DesignConfig)
     """Budget, explorer, seed and conditions of every search."""
+    design_budget: int | None = None
+    """Candidates of the design's own search, when not ``design.budget`` (None): for example 8 x the
+    budget, the candidates the eight families share, so that the design and the best family cost the same
+    number of episodes. The families and the random design keep ``design.budget``."""
 
     def __post_init__(self) -> None:
         if self.split not in SPLITS:
             raise InputError(f"unknown split {self.split!r}: choose one of {', '.join(SPLITS)}")
         if self.parts is not None and self.parts < 1:
             raise InputError(f"--parts must be >= 1, got {self.parts}")
+        if self.design_budget is not None and self.design_budget < 1:
+            raise InputError(f"--design-budget must be >= 1 candidate, got {self.design_budget}")
+
+    @property
+    def design_search(self) -> DesignConfig:
+        """The settings of the design's own search (``design`` with ``design_budget``, where given)."""
+        return self.design if self.design_budget is None else replace(self.design, budget=self.design_budget)
 
     def to_json(self) -> dict:
-        return {"weights": self.weights, "split": self.split, "seed": self.seed, "design": config_dict(self.design),
-                "targets": Path(self.targets).name, "fingertips": Path(self.fingertips).name}
+        out = {"weights": self.weights, "split": self.split, "seed": self.seed, "design": config_dict(self.design),
+               "targets": Path(self.targets).name, "fingertips": Path(self.fingertips).name}
+        if self.design_budget is not None:  # absent when equal budgets: earlier runs' records still resume
+            out["design_budget"] = self.design_budget
+        return out
 
 
 def part_order(targets: str, fingertips: str, training: dict, split: str) -> tuple[list[int], np.ndarray]:
@@ -108,7 +123,7 @@ def compare_part(item: tuple[CompareConfig, int, int]) -> tuple[dict, dict]:
     gz, _ = weights.load(cfg.weights)
     times = {"sample": index}
     t0 = time.perf_counter()
-    d = design_part(sample, gz, config=cfg.design, progress=False)
+    d = design_part(sample, gz, config=cfg.design_search, progress=False)
     times["design_s"] = time.perf_counter() - t0
     rec |= {"graspable": True, "design": {**_brief(d), "start": d.start}}
     fams = {}
@@ -235,7 +250,12 @@ def summarize(records: list[dict], seed: int = 0, n_boot: int = 2000) -> dict:
         row["mean_objective_design"] = _mean([r["design"]["objective"] for r in rs])
         row["mean_objective_best_family"] = _mean([r["families"][r["best_family"]]["objective"] for r in rs])
         out[name] = row
-    return {"groups": out, "graspable_parts": len(recs), "skipped_parts": len(records) - len(recs)}
+    summary = {"groups": out, "graspable_parts": len(recs), "skipped_parts": len(records) - len(recs)}
+    budgets = {"design": _mean([r["design"]["candidates"] for r in recs]),
+               "family": _mean([f["candidates"] for r in recs for f in r["families"].values()])}
+    if recs and budgets["design"] != budgets["family"]:  # --design-budget: say what each side searched
+        summary["mean_candidates"] = budgets
+    return summary
 
 
 def _iv(d: dict, pct: bool = True) -> str:
@@ -261,6 +281,10 @@ def report_markdown(summary: dict) -> str:
               "70 N, where one failed). Intervals: 95 % bootstrap over parts (2,000 draws). Beats: a strictly higher "
               f"objective; ties are not wins. {summary['skipped_parts']} part(s) the hand cannot open around were "
               "left out."]
+    if "mean_candidates" in summary:
+        c = summary["mean_candidates"]
+        lines.append(f"Budgets differ: the design searched {c['design']:.0f} candidates per part (mean), each family "
+                     f"and the random design {c['family']:.0f}; the best family is the best of 8 such searches.")
     return "\n".join(lines) + "\n"
 
 
