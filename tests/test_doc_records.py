@@ -613,3 +613,28 @@ def test_the_ae2_rotation_screen_comes_from_the_committed_runs():
     assert ablation_table(folder, "ae2") in (ROOT / "docs" / "autoencoders.md").read_text()
     n = {json.loads((folder / v["name"] / "eval.json").read_text())["n_samples"] for v in manifest["variants"]}
     assert len(n) == 1  # every variant scored on the same held-out samples
+
+
+def test_the_paper_size_ae2_rotation_rows_come_from_the_committed_runs():
+    """docs/autoencoders.md, "AE2 with the 6d rotation output": the two 50-epoch rows, rebuilt from the committed
+    run folders and test metrics; the 6d run's weights are the ones it scored, and both rows score the same
+    held-out samples."""
+    import json
+
+    from grammargrasp.report import ablation_table
+
+    folder = ROOT / "docs" / "data" / "ablation-ae2-full"
+    assert ablation_table(folder, "ae2") in (ROOT / "docs" / "autoencoders.md").read_text()
+    evals = [json.loads((folder / v / "eval.json").read_text()) for v in ("quat-constant", "6d-constant")]
+    assert {e["n_samples"] for e in evals} == {7000}
+    side = json.loads((folder / "6d-constant" / "ae2.json").read_text())
+    assert side["architecture"]["rotation"] == "6d" and side["weights_sha256"] == _sha256(folder / "6d-constant"
+                                                                                            / "ae2.safetensors")
+    quat = json.loads((ROOT / "docs" / "data" / "reproduce-full" / "ae_metrics.json").read_text())["ae2"]
+    assert evals[0]["pose_error_deg"] == quat["pose_error_deg"]  # the baseline, scored again, bit for bit
+
+
+def _sha256(path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()

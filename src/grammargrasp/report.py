@@ -121,7 +121,10 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
     ``folder/manifest.json`` lists the variants in order (``{"variants": [{"name", "flags"}, ...],
     "data", "epochs"}``); each variant's folder holds what its two commands wrote: ``log.csv`` of
     `train KIND` (its ``seconds`` column gives the training time), ``train.json`` (its ``--json``) and
-    ``eval.json`` (`evaluate KIND --split test --json`); ``kind`` picks the columns (:data:`ABLATION_COLUMNS`)."""
+    ``eval.json`` (`evaluate KIND --split test --json`); ``kind`` picks the columns (:data:`ABLATION_COLUMNS`).
+    A variant whose training run lives elsewhere names that run folder (``"run"``, relative to ``folder``);
+    without ``train.json`` the best epoch is the run's checkpoint sidecar's and the epochs run are
+    ``log.csv``'s rows."""
     import csv
     import json
 
@@ -132,11 +135,16 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
             "| --- | --- | --- | --- | " + " | ".join("---" for _ in names) + " |"]
     for v in manifest["variants"]:
         d = root / v["name"]
-        train = json.loads((d / "train.json").read_text())
+        run = root / v["run"] if "run" in v else d
         ev = json.loads((d / "eval.json").read_text())
-        with open(d / "log.csv", newline="") as f:
-            minutes = sum(float(r["seconds"]) for r in csv.DictReader(f)) / 60
+        with open(run / "log.csv", newline="") as f:
+            log_rows = list(csv.DictReader(f))
+        minutes = sum(float(r["seconds"]) for r in log_rows) / 60
+        if (d / "train.json").exists():
+            train = json.loads((d / "train.json").read_text())
+            best, ran = train["best_epoch"], train["epochs_run"]
+        else:
+            best, ran = json.loads((run / f"{kind}.json").read_text())["epoch"], len(log_rows)
         flags = f"`{v['flags']}`" if v["flags"] else "(the paper's)"
-        rows.append(f"| {v['name']} | {flags} | {train['best_epoch']} / {train['epochs_run']} | {minutes:.1f} "
-                    f"| {cells(ev)} |")
+        rows.append(f"| {v['name']} | {flags} | {best} / {ran} | {minutes:.1f} | {cells(ev)} |")
     return "\n".join(rows)
