@@ -638,3 +638,23 @@ def _sha256(path) -> str:
     import hashlib
 
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_the_equal_episodes_design_comparison_comes_from_the_committed_records(tmp_path):
+    """docs/design.md, "At equal episodes": the design with 320 candidates against the families with 40
+    each rebuilds compare.md and the doc's row; only the design differs from the `proposal` run."""
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data" / "design-compare-val-equal"
+    records = read_records(data / "records.jsonl")
+    assert len(records) == 8 and all(r["settings"]["design_budget"] == 320 for r in records)
+    assert {r["design"]["candidates"] for r in records} == {320}
+    report(records, tmp_path)
+    md = (tmp_path / "compare.md").read_text()
+    assert md == (data / "compare.md").read_text() and "the design searched 320 candidates" in md
+    assert md.splitlines()[2] in (ROOT / "docs" / "design.md").read_text()
+    base = {r["sample"]: r for r in read_records(ROOT / "docs" / "data" / "design-compare-val-starts" / "proposal"
+                                                 / "records.jsonl")}
+    assert all(r["families"] == base[r["sample"]]["families"] and r["random"] == base[r["sample"]]["random"]
+               for r in records)
+    assert sum(r["design"]["objective"] > base[r["sample"]]["design"]["objective"] for r in records) == 8
