@@ -658,3 +658,24 @@ def test_the_equal_episodes_design_comparison_comes_from_the_committed_records(t
     assert all(r["families"] == base[r["sample"]]["families"] and r["random"] == base[r["sample"]]["random"]
                for r in records)
     assert sum(r["design"]["objective"] > base[r["sample"]]["design"]["objective"] for r in records) == 8
+
+
+def test_the_test_split_comparison_at_equal_episodes_comes_from_the_committed_records(tmp_path):
+    """docs/design.md, "The test-split comparison at equal episodes": the 24 parts with the design at 320
+    candidates rebuild compare.md and the doc's row; the design beats the best family on 12 of them, and
+    the families' and random designs' objectives are those of the 40-candidate run on 23 of the 24 parts."""
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data" / "design-compare-test-equal"
+    records = read_records(data / "records.jsonl")
+    assert len(records) == 24 and len({r["class"] for r in records}) == 24
+    assert {r["design"]["candidates"] for r in records} == {320}
+    s = report(records, tmp_path)
+    md = (tmp_path / "compare.md").read_text()
+    assert md == (data / "compare.md").read_text() and "the design searched 320 candidates" in md
+    assert all(line in (ROOT / "docs" / "design.md").read_text() for line in md.splitlines()[:3])
+    assert s["groups"]["all"]["beats_best_family"]["value"] == 12 / 24
+    base = {r["sample"]: r for r in read_records(ROOT / "docs" / "data" / "design-compare-test" / "records.jsonl")}
+    same = [all(r["families"][f]["objective"] == base[r["sample"]]["families"][f]["objective"] for f in r["families"])
+            and r["random"]["objective"] == base[r["sample"]]["random"]["objective"] for r in records]
+    assert sum(same) == 23 and [r["class"] for r, ok in zip(records, same) if not ok] == ["rectangular_blind_slot"]
