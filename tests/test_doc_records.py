@@ -678,4 +678,5 @@ def test_the_test_split_comparison_at_equal_episodes_comes_from_the_committed_re
     base = {r["sample"]: r for r in read_records(ROOT / "docs" / "data" / "design-compare-test" / "records.jsonl")}
     same = [all(r["families"][f]["objective"] == base[r["sample"]]["families"][f]["objective"] for f in r["families"])
             and r["random"]["objective"] == base[r["sample"]]["random"]["objective"] for r in records]
-    assert sum(same) == 23 and [r["class"] for r, ok in zip(records, same) if not ok] == ["rectangular_blind_slot"]
+    parted = [r["class"] for r, ok in zip(records, same, strict=True) if not ok]
+    assert sum(same) == 23 and parted == ["rectangular_blind_slot"]

@@ -3,6 +3,7 @@
 import hashlib
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -829,6 +830,26 @@ def test_shipped_tuned_pose_weights_are_the_documented_recipe():
     assert g.grasp_aware
     t = read_sidecar(weights.resolve("tuned-pose"), "ae3")["training"]
     assert t["grasps"] and t["tune_pose"] == "path" and t["pose_path_weight"] == 10.0
+
+
+def test_shipped_tuned_pose_6d_weights_hold_the_longer_trained_autoencoders():
+    """--weights tuned-pose-6d: the tuned-pose recipe on the committed 50-epoch AE1 and 6d-rotation AE2,
+    whose weight files' hashes its sidecar names; its pose decoder gives unit quaternions."""
+    from grammargrasp import weights
+    from grammargrasp.checkpoint import read_sidecar
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "data"
+    g, side = weights.load("tuned-pose-6d")
+    assert g.grasp_aware and g.ae2.config.rotation == "6d" and side["architecture"]["ae2"]["rotation"] == "6d"
+    t = side["training"]
+    assert t["grasps"] == "grasps1500.h5" and t["tune_pose"] == "path" and t["pose_path_weight"] == 10.0
+    for kind, folder in (("ae1", "reproduce-full/state/ae1"), ("ae2", "ablation-ae2-full/6d-constant")):
+        digest = hashlib.sha256((root / folder / f"{kind}.safetensors").read_bytes()).hexdigest()
+        assert side[f"{kind}_sha256"] == digest
+    assert read_sidecar(root / "reproduce-full" / "state" / "ae1" / "ae1.safetensors", "ae1")["epoch"] == 50
+    pose = g.decode_pose(np.zeros((4, g.latent), dtype=np.float32))
+    np.testing.assert_allclose(np.linalg.norm(pose[:, 3:], axis=1), 1.0, rtol=1e-5)
+    assert np.all(pose[:, 3] >= 0)
 
 
 def test_the_anchors_adam_is_torchs_adam_bit_for_bit() -> None:

@@ -178,7 +178,7 @@ def test_range_script_reproduces_the_stored_range(runs: dict, tmp_path: Path) ->
 
 
 def test_shipped_weights_carry_a_training_range() -> None:
-    for name in ("ae3-tuned-pose.json", "ae3.json", "ae3-random.json"):
+    for name in ("ae3-tuned-pose.json", "ae3-tuned-pose-6d.json", "ae3.json", "ae3-random.json"):
         side = json.loads((Path(tr.__file__).parent / "weights" / name).read_text())
         rng = side["training_range"]
         assert rng["source"] == Path(side["training"]["data"]).name == "targets16.h5"

@@ -8,6 +8,10 @@
   ``grammargrasp train ae3 --grasps``, docs/grasps.md), the default until 2026-12-17;
 - ``ae3-random.safetensors``, name ``random-pairing``: AE3 on random (target, fingertip, random pose)
   pairs, the paper's pairing, kept for the ablation;
+- ``ae3-tuned-pose-6d.safetensors``, name ``tuned-pose-6d``: the ``tuned-pose`` recipe on the longer-trained
+  autoencoders, AE1 after 50 epochs (``docs/data/reproduce-full/state/ae1``) and AE2 with the 6d rotation
+  output after 50 epochs (``docs/data/ablation-ae2-full/6d-constant``; docs/autoencoders.md), chosen on the
+  validation split (docs/grasp-aware.md, "The longer-trained autoencoders with the 6d rotation");
 - ``ae3-masked.safetensors``, name ``masked``: the grasp-aware recipe plus a learned mask token over
   the fingertip slots (``train ae3 --grasps ... --mask``), which ``grammargrasp design`` needs to
   propose a fingertip for a part (docs/design.md).
@@ -23,7 +27,8 @@ from ..errors import InputError
 
 WEIGHTS_DIR = Path(__file__).resolve().parent
 NAMED = {"tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors", "grasp-aware": WEIGHTS_DIR / "ae3.safetensors",
-         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors"}
+         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors",
+         "tuned-pose-6d": WEIGHTS_DIR / "ae3-tuned-pose-6d.safetensors"}
 """Shipped checkpoints by name (``--weights NAME``)."""
 DEFAULT = "tuned-pose"
 """The name of the weights a command loads without ``--weights``."""
