@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -680,3 +681,42 @@ def test_the_test_split_comparison_at_equal_episodes_comes_from_the_committed_re
             and r["random"]["objective"] == base[r["sample"]]["random"]["objective"] for r in records]
     parted = [r["class"] for r, ok in zip(records, same, strict=True) if not ok]
     assert sum(same) == 23 and parted == ["rectangular_blind_slot"]
+
+
+def six_d_screen_rows() -> tuple[list[str], list[str]]:
+    """The two tables of docs/grasp-aware.md's "longer-trained autoencoders with the 6d rotation" section:
+    the validation sweeps' rows, and `latent-aligned-reopen` with each weights over both validation sets
+    (set 1 = seed 0, set 2 = seed 1; pairs prefixed by their set), against the same agent with `tuned-pose`."""
+    import dataclasses
+
+    from grammargrasp.explore import summarize
+    from grammargrasp.explore.adapt import read_records
+
+    data = ROOT / "docs" / "data" / "val-6d"
+    names = {"base": "tuned-pose", "A": "6d AE2", "B": "tuned-pose-6d"}
+    sweep_rows = []
+    for w, label in names.items():
+        a = json.loads((data / f"sweep-{w}" / "summary.json").read_text())["spaces"]["latent"]["all"]
+        sweep_rows.append(f"| {label} | {a['runs']} | {a['reach_rate']:.2f} | {a['median_episodes_to_80']:.0f} | "
+                          f"{a['median_episodes_capped']:.0f} | {a['mean_episodes_capped']:.1f} |")
+    records = [dataclasses.replace(r, agent=names[w], pair=f"s{s}-{r.pair}")
+               for w in names for s in (0, 1) for r in read_records(data / f"adapt-{w}" / f"seed{s}" / "records.jsonl")]
+    s = summarize(records, baselines=("tuned-pose",))
+    rows = []
+    for w in ("A", "B"):
+        for kind, v in s["improvement"][f"{names[w]}_vs_tuned-pose"].items():
+            cells = [f"{100 * v[ph]['value']:+.1f} % [{100 * v[ph]['ci95_low']:+.1f}, {100 * v[ph]['ci95_high']:+.1f}]"
+                     for ph in ("phase2", "phase1")]
+            rows.append(f"| {names[w]} | {kind} | {cells[0]} | {cells[1]} |")
+    for label in names.values():
+        a = s["agents"][label]
+        rows.append(f"| {label} | RMST | " + " / ".join(f"{a[k]['phase2_rmst_episodes']:.1f}" for k in ("all", "gripper", "target"))
+                    + f" | {a['all']['phase1_rmst_episodes']:.1f} (zero-shot {a['all']['zero_shot_success']:.2f}) |")
+    return sweep_rows, rows
+
+
+def test_the_6d_validation_screen_comes_from_the_committed_records():
+    sweep_rows, rows = six_d_screen_rows()
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for line in sweep_rows + rows:
+        assert line in doc, line
