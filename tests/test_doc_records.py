@@ -710,8 +710,9 @@ def six_d_screen_rows() -> tuple[list[str], list[str]]:
             rows.append(f"| {names[w]} | {kind} | {cells[0]} | {cells[1]} |")
     for label in names.values():
         a = s["agents"][label]
-        rows.append(f"| {label} | RMST | " + " / ".join(f"{a[k]['phase2_rmst_episodes']:.1f}" for k in ("all", "gripper", "target"))
-                    + f" | {a['all']['phase1_rmst_episodes']:.1f} (zero-shot {a['all']['zero_shot_success']:.2f}) |")
+        phase2 = " / ".join(f"{a[k]['phase2_rmst_episodes']:.1f}" for k in ("all", "gripper", "target"))
+        rows.append(f"| {label} | RMST | {phase2} | {a['all']['phase1_rmst_episodes']:.1f} "
+                    f"(zero-shot {a['all']['zero_shot_success']:.2f}) |")
     return sweep_rows, rows
 
 
