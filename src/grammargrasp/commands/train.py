@@ -23,12 +23,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("model", choices=KINDS)
     p.add_argument("--data", required=True, help="target dataset (ae1, ae3) or fingertip dataset (ae2), HDF5")
     p.add_argument("--fingertips", help="fingertip dataset (ae3)")
+    from ..weights import NAMED
+
+    shipped = ", ".join(NAMED)
     p.add_argument("--ae1", default="runs/ae1",
                    help="AE1 checkpoint or run folder, an AE3 checkpoint that holds it, or a shipped name "
-                   "(tuned-pose, grasp-aware, random-pairing) (ae3; default runs/ae1)")
+                   f"({shipped}) (ae3; default runs/ae1)")
     p.add_argument("--ae2", default="runs/ae2",
                    help="AE2 checkpoint or run folder, an AE3 checkpoint that holds it, or a shipped name "
-                   "(ae3; default runs/ae2)")
+                   f"({shipped}) (ae3; default runs/ae2)")
     p.add_argument("--grasps", help="grasp dataset (ae3): grasp-aware training with the grasp-quality head; "
                    "without it AE3 is trained on random pairs, the paper's pairing (docs/grasps.md)")
     p.add_argument("--head-weight", type=float, default=1.0,
