@@ -203,6 +203,44 @@ def test_adapt_report_compares_against_the_baselines_asked_for(tmp_path):
                                      "pose-learned-start_vs_latent"}
 
 
+def test_adapt_report_tags_tell_one_agent_run_with_two_weights_apart(tmp_path):
+    """--tag: the same agent with other weights on the same pairs (committed validation records) is merged as
+    AGENT@TAG and compared like any agent; untagged, the two files collide; a wrong count is a clear error."""
+    import dataclasses
+    from pathlib import Path
+
+    from conftest import run_cli
+
+    from grammargrasp.explore import summarize
+    from grammargrasp.explore.adapt import read_records
+
+    data = Path(__file__).resolve().parents[1] / "docs" / "data" / "val-6d"
+    base, six = (data / f"adapt-{w}" / "seed0" / "records.jsonl" for w in ("base", "B"))
+    proc = run_cli("adapt", "--report", str(base), str(six), "--tag", "-", "6d", "--baselines",
+                   "latent-aligned-reopen", "--out", str(tmp_path / "r"))
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert set(s["agents"]) == {"latent-aligned-reopen", "latent-aligned-reopen@6d"}
+    assert s["config"]["agents"] == ["latent-aligned-reopen", "latent-aligned-reopen@6d"]
+    assert len(set(s["config"]["weights_by_agent"].values())) == 2
+    direct = summarize(read_records(base) + [dataclasses.replace(r, agent="x") for r in read_records(six)],
+                       baselines=("latent-aligned-reopen",))
+    assert (s["improvement"]["latent-aligned-reopen@6d_vs_latent-aligned-reopen"]
+            == direct["improvement"]["x_vs_latent-aligned-reopen"])
+    six_base = run_cli("adapt", "--report", str(base), str(six), "--tag", "-", "6d", "--baselines",
+                       "latent-aligned-reopen@6d", "--out", str(tmp_path / "b"))
+    assert six_base.returncode == 0, six_base.stderr
+    assert "latent-aligned-reopen_vs_latent-aligned-reopen@6d" in json.loads(
+        (tmp_path / "b" / "summary.json").read_text())["improvement"]
+    for extra, message in ((["--tag", "6d"], "1 tag(s) for 2 RECORDS"), ([], "in two of the files"),
+                           (["--tag", "-", "a@b"], "holds '@'"),
+                           (["--tag", "-", "6d", "--baselines", "nope@6d"], "unknown agent")):
+        bad = run_cli("adapt", "--report", str(base), str(six), *extra, "--out", str(tmp_path / "x"))
+        assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+    alone = run_cli("adapt", "--tag", "6d", "--targets", "t.h5", "--fingertips", "f.h5", "--out", str(tmp_path / "y"))
+    assert alone.returncode == 2 and "use it with --report" in alone.stderr
+
+
 def test_task_pools_hold_out_the_parts_and_designs_the_weights_never_saw(files):
     import h5py
 

@@ -61,6 +61,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--report", type=Path, nargs="+", default=None, metavar="RECORDS",
                    help="rebuild the tables and plots from records.jsonl file(s) into --out, without simulating; "
                    "several files (runs of other agents on the same pairs and settings) are merged")
+    p.add_argument("--tag", nargs="+", default=None, metavar="TAG",
+                   help="with --report: one tag per RECORDS file, appended to its agents' names as AGENT@TAG "
+                   "(- for none), so that the same agent run with other weights can be compared; "
+                   "--baselines may then name AGENT@TAG")
     p.add_argument("--out", type=Path, default=Path("runs/adapt"), help="run folder (default runs/adapt)")
     p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON here")
     p.set_defaults(func=_adapt)
@@ -100,19 +104,32 @@ def write_report(records: list, out: Path, window: int, threshold: float, settin
     return {"summary": summary, "table": table}
 
 
-def merge_runs(paths: list[Path]) -> tuple[list, dict | None]:
+def merge_runs(paths: list[Path], tags: list[str] | None = None) -> tuple[list, dict | None]:
     """Records of several adapt runs on the same pairs and settings (each with its own agents), merged.
 
     The runs must share their pairs (pairs.json) and every setting but the agents, the weights and the
     grasp dataset of the kNN prior; a
-    (agent, pair, seed) present twice is refused. -> (records, settings with the agents joined and the
-    weights per agent)."""
+    (agent, pair, seed) present twice is refused. ``tags``: one per path ("-" or "" for none), appended to
+    that file's agent names as ``AGENT@TAG``, so that one agent run with two weights can be compared.
+    -> (records, settings with the agents joined and the weights per agent)."""
+    import dataclasses
+
     from ..errors import InputError
     from ..explore.adapt import read_records
 
+    if tags is not None and len(tags) != len(paths):
+        raise InputError(f"--tag: {len(tags)} tag(s) for {len(paths)} RECORDS file(s): give one per file (- for none)")
+    tags = ["" if t in ("-", "") else t for t in (tags or [""] * len(paths))]
+    bad = [t for t in tags if "@" in t or "," in t or t.strip() != t]
+    if bad:
+        raise InputError(f"--tag: {bad[0]!r} holds '@', ',' or spaces: use a plain word such as 6d")
+
+    def tagged(agent: str, tag: str) -> str:
+        return f"{agent}@{tag}" if tag else agent
+
     records, infos, seen = [], [], set()
-    for path in paths:
-        recs = read_records(path)
+    for path, tag in zip(paths, tags, strict=True):
+        recs = [dataclasses.replace(r, agent=tagged(r.agent, tag)) if tag else r for r in read_records(path)]
         if not recs:
             raise InputError(f"{path}: no records")
         for r in recs:
@@ -121,25 +138,26 @@ def merge_runs(paths: list[Path]) -> tuple[list, dict | None]:
             seen.add(r.key)
         records += recs
         pairs_file = path.with_name("pairs.json")
-        infos.append((path, json.loads(pairs_file.read_text()) if pairs_file.is_file() else {}))
-    first = infos[0][1].get("settings")
-    if len(infos) == 1 or first is None:
+        infos.append((path, tag, json.loads(pairs_file.read_text()) if pairs_file.is_file() else {}))
+    first = infos[0][2].get("settings")
+    if first is None or (len(infos) == 1 and not infos[0][1]):
         return records, first
     shared = ("agents", "weights", "grasps")
     settings = {**{k: v for k, v in first.items() if k not in shared}, "agents": [], "weights_by_agent": {}}
-    for path, info in infos:
+    for path, tag, info in infos:
         s = info.get("settings") or {}
         diff = sorted(k for k in set(s) | set(first) if k not in shared and s.get(k) != first.get(k))
-        if diff or info.get("pairs") != infos[0][1].get("pairs"):
+        if diff or info.get("pairs") != infos[0][2].get("pairs"):
             raise InputError(f"{path}: another experiment ({', '.join(diff) or 'the pairs'} differ): merge only "
                              "runs on the same pairs and settings")
-        settings["agents"] += s.get("agents", [])
-        settings["weights_by_agent"].update({a: s.get("weights") for a in s.get("agents", [])})
+        agents = [tagged(a, tag) for a in s.get("agents", [])]
+        settings["agents"] += agents
+        settings["weights_by_agent"].update({a: s.get("weights") for a in agents})
     return records, settings
 
 
 def report_command(args: argparse.Namespace) -> dict:
-    records, settings = merge_runs(list(args.report))
+    records, settings = merge_runs(list(args.report), args.tag)
     window = (settings or {}).get("window", args.window)
     threshold = (settings or {}).get("threshold", args.threshold)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -155,6 +173,8 @@ def adapt_command(args: argparse.Namespace) -> dict:
     _baselines(args)  # a bad name fails here, before any run
     if args.report is not None:
         return report_command(args)
+    if args.tag is not None:
+        raise InputError("--tag names the agents of --report RECORDS files: use it with --report")
     if args.targets is None or args.fingertips is None:
         raise InputError("--targets and --fingertips are required (or --report RECORDS to rebuild a report)")
     config = AdaptExperiment(pairs_per_kind=args.pairs, seeds=args.seeds, budget=args.budget, window=args.window,
@@ -175,7 +195,7 @@ def _baselines(args: argparse.Namespace) -> tuple[str, ...] | None:
     if getattr(args, "baselines", None) is None:
         return None
     names = _names(args.baselines)
-    unknown = [n for n in names if n not in AGENTS]
+    unknown = [n for n in names if n.split("@", 1)[0] not in AGENTS or n.endswith("@")]
     if unknown or not names:
         raise InputError(f"--baselines: unknown agent(s) {', '.join(unknown) or '(none given)'}: choose from "
                          f"{', '.join(AGENTS)}")
