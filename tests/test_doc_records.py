@@ -95,13 +95,16 @@ def _assert_sweep_rows(doc: str, rows) -> None:
         assert row in doc, row
 
 
-def _held_out_table(folders: tuple[str, ...], baselines: tuple[str, ...], runs: int) -> tuple[str, str]:
-    """(the adapt report's table of the merged held-out records in docs/data/FOLDER, docs/grasp-aware.md)."""
+def _held_out_table(folders: tuple[str, ...], baselines: tuple[str, ...], runs: int,
+                    tags: tuple[str, ...] | None = None) -> tuple[str, str]:
+    """(the adapt report's table of the merged held-out records in docs/data/FOLDER, docs/grasp-aware.md);
+    ``tags`` as `adapt --report --tag`."""
     from grammargrasp.commands.adapt import merge_runs
     from grammargrasp.explore import summarize
     from grammargrasp.report import adaptation_table
 
-    records, settings = merge_runs([ROOT / "docs" / "data" / f / "records.jsonl" for f in folders])
+    records, settings = merge_runs([ROOT / "docs" / "data" / f / "records.jsonl" for f in folders],
+                                   None if tags is None else list(tags))
     assert len(records) == runs and settings["split"] == "test"
     return (adaptation_table(summarize(records, baselines=baselines)),
             (ROOT / "docs" / "grasp-aware.md").read_text())
@@ -721,3 +724,41 @@ def test_the_6d_validation_screen_comes_from_the_committed_records():
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     for line in sweep_rows + rows:
         assert line in doc, line
+
+
+def test_the_6d_held_out_tables_come_from_the_committed_records():
+    """docs/grasp-aware.md, the held-out run with `tuned-pose-6d`: its records, tagged, merged with the earlier
+    held-out experiments' give the doc's agent and improvement rows, which beat `pose-reanchored` and
+    `pose-learned-start` with intervals above 0; the sweep's rows and run-by-run comparisons are the records'."""
+    import re
+
+    from grammargrasp.sweep import paired
+
+    table, doc = _held_out_table(("adapt-6d", "adapt-reopen", "adapt-tuned-pose"),
+                                 ("pose", "pose-reanchored", "pose-learned-start@6d", "pose-learned-start",
+                                  "pose-knn-prior", "latent-aligned-reopen"), 1600, tags=("6d", "-", "-"))
+    rows = [x for x in table.splitlines()
+            if x.startswith(("| latent-aligned-reopen@6d |", "| pose-learned-start@6d |",
+                             "| latent-aligned-reopen@6d vs "))]
+    assert len(rows) == 6 + 18
+    for row in rows:
+        assert row in doc, row
+
+    def low(baseline: str, kind: str) -> float:
+        line = next(x for x in rows if x.startswith(f"| latent-aligned-reopen@6d vs {baseline} | {kind} |"))
+        return float(re.findall(r"-?\d+\.\d+", line.split("|")[3])[1])
+
+    assert low("pose-reanchored", "all") > 0 and low("pose-learned-start@6d", "all") > 0 and low("pose", "target") > 0
+
+    def load(name):
+        return [json.loads(x) for x in (ROOT / "docs" / "data" / name / "records.jsonl").read_text().splitlines()]
+
+    six, aligned, here = load("sweep-6d"), load("sweep-aligned"), load("sweep-gated-here")
+    _assert_sweep_rows(doc, ((six, "latent", "latent, `tuned-pose-6d`"), (aligned, "latent", "latent, `tuned-pose`"),
+                             (here, "pose", "pose")))
+    for other, space, (only_a, only_b), text in ((aligned, "latent", (2, 4), "+3.3 episodes [-9.8, +16.9]"),
+                                                 (here, "pose", (9, 4), "-24.2 episodes [-39.2, -9.4]")):
+        p = paired(six, other, "latent", space)
+        lo, hi = p["interval"]
+        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
+        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
