@@ -99,13 +99,14 @@ def test_shipped_weights_load_and_decode_unit_quaternions():
     assert np.all(pose[:, 3] >= 0)
 
 
-def test_the_default_weights_are_the_tuned_pose_ones():
+def test_the_default_weights_are_the_tuned_pose_6d_ones():
     from grammargrasp import weights
 
-    assert weights.resolve(None) == weights.SHIPPED == weights.NAMED["tuned-pose"]
+    assert weights.resolve(None) == weights.SHIPPED == weights.NAMED["tuned-pose-6d"]
     g, side = weights.load()
     assert g.grasp_aware and side["training"]["tune_pose"] == "path" and side["training"]["pose_path_weight"] == 10
-    assert weights.names_help().startswith("tuned-pose (the default), grasp-aware")
+    assert g.ae2.config.rotation == "6d"
+    assert weights.names_help().startswith("tuned-pose-6d (the default), tuned-pose, grasp-aware")
     assert weights.resolve("grasp-aware").name == "ae3.safetensors"  # the earlier default, still by name
 
 

@@ -482,7 +482,7 @@ def test_the_aligned_held_out_tables_come_from_the_committed_records():
     a = summarize_sweep(aligned)["spaces"]["latent"]["all"]
     pose = summarize_sweep(here)["spaces"]["pose"]["all"]
     assert a["reach_rate"] >= 0.95 and a["median_episodes_capped"] <= pose["median_episodes_capped"]
-    _assert_sweep_rows(doc, ((aligned, "latent", "latent, `--latent-basis decoder` (the default)"),
+    _assert_sweep_rows(doc, ((aligned, "latent", "latent, `--latent-basis decoder` (the default basis)"),
                              (here, "latent", "latent, `--latent-basis axes`"), (here, "pose", "pose")))
     for other, space, (only_a, only_b), text in (
             (here, "latent", (10, 0), "**-46.7 episodes [-59.9, -33.6]**"),

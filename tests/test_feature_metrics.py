@@ -145,7 +145,7 @@ def test_evaluate_ae1_ae2_from_an_ae3_checkpoint(kind: str, runs: dict, tmp_path
 def test_evaluate_ae1_takes_a_shipped_name(runs: dict) -> None:
     from grammargrasp.weights import SHIPPED
 
-    by_name = evaluate_checkpoint("ae1", "tuned-pose", runs["targets"], split="test")
+    by_name = evaluate_checkpoint("ae1", "tuned-pose-6d", runs["targets"], split="test")
     assert by_name == evaluate_checkpoint("ae1", SHIPPED, runs["targets"], split="test")  # the default
     assert by_name["n_samples"] > 0 and np.isfinite(by_name["feature_iou"])
 
@@ -178,11 +178,19 @@ def test_range_script_reproduces_the_stored_range(runs: dict, tmp_path: Path) ->
 
 
 def test_shipped_weights_carry_a_training_range() -> None:
+    """The range is AE1's training data's: targets16.h5, or for tuned-pose-6d, whose AE1 is the full
+    reproduction's, the same paper-size set that `reproduce --scale full` names targets.h5."""
+    ranges = {}
     for name in ("ae3-tuned-pose.json", "ae3-tuned-pose-6d.json", "ae3.json", "ae3-random.json"):
         side = json.loads((Path(tr.__file__).parent / "weights" / name).read_text())
-        rng = side["training_range"]
-        assert rng["source"] == Path(side["training"]["data"]).name == "targets16.h5"
+        rng = ranges[name] = side["training_range"]
+        assert Path(side["training"]["data"]).name == "targets16.h5"
+        assert rng["source"] == ("targets.h5" if name == "ae3-tuned-pose-6d.json" else "targets16.h5")
         assert rng["size_m"][0] < rng["size_m"][1] <= rng["generator"]["edge_range"][1]
+    six, four = ranges["ae3-tuned-pose-6d.json"], ranges["ae3-tuned-pose.json"]
+    assert set(six) == set(four) and six["generator"] == four["generator"]
+    for key in set(six) - {"source", "generator"}:  # the same parts, up to the last bit of a sum's order
+        assert six[key] == pytest.approx(four[key], rel=1e-12), key
 
 
 def test_import_mesh_warns_about_a_part_outside_the_training_range(tmp_path: Path) -> None:

@@ -1,17 +1,18 @@
 """The shipped autoencoder weights: AE3 checkpoints that hold AE1, AE2 and AE3 (docs/autoencoders.md).
 
-- ``ae3-tuned-pose.safetensors``, name ``tuned-pose``, the default: grasp-aware, with AE2's pose path
-  shaped by grasp success during AE3's training (``train ae3 --grasps ... --tune-pose path
-  --pose-path-weight 10``; docs/grasp-aware.md, "The pose code shaped by success");
+- ``ae3-tuned-pose-6d.safetensors``, name ``tuned-pose-6d``, the default since 2026-12-22: the
+  ``tuned-pose`` recipe on the longer-trained autoencoders, AE1 after 50 epochs
+  (``docs/data/reproduce-full/state/ae1``) and AE2 with the 6d rotation output after 50 epochs
+  (``docs/data/ablation-ae2-full/6d-constant``; docs/autoencoders.md), chosen on the validation split
+  (docs/grasp-aware.md, "The longer-trained autoencoders with the 6d rotation");
+- ``ae3-tuned-pose.safetensors``, name ``tuned-pose``, the default from 2026-12-17 to 2026-12-22:
+  grasp-aware, with AE2's pose path shaped by grasp success during AE3's training (``train ae3 --grasps
+  ... --tune-pose path --pose-path-weight 10``; docs/grasp-aware.md, "The pose code shaped by success");
 - ``ae3.safetensors``, name ``grasp-aware``: the first grasp-aware recipe (AE2's pose path refitted to
   the grasp dataset's poses, then frozen; AE3 and the grasp-quality head on the grasps;
   ``grammargrasp train ae3 --grasps``, docs/grasps.md), the default until 2026-12-17;
 - ``ae3-random.safetensors``, name ``random-pairing``: AE3 on random (target, fingertip, random pose)
   pairs, the paper's pairing, kept for the ablation;
-- ``ae3-tuned-pose-6d.safetensors``, name ``tuned-pose-6d``: the ``tuned-pose`` recipe on the longer-trained
-  autoencoders, AE1 after 50 epochs (``docs/data/reproduce-full/state/ae1``) and AE2 with the 6d rotation
-  output after 50 epochs (``docs/data/ablation-ae2-full/6d-constant``; docs/autoencoders.md), chosen on the
-  validation split (docs/grasp-aware.md, "The longer-trained autoencoders with the 6d rotation");
 - ``ae3-masked.safetensors``, name ``masked``: the grasp-aware recipe plus a learned mask token over
   the fingertip slots (``train ae3 --grasps ... --mask``), which ``grammargrasp design`` needs to
   propose a fingertip for a part (docs/design.md).
@@ -26,11 +27,11 @@ from pathlib import Path
 from ..errors import InputError
 
 WEIGHTS_DIR = Path(__file__).resolve().parent
-NAMED = {"tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors", "grasp-aware": WEIGHTS_DIR / "ae3.safetensors",
-         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors",
-         "tuned-pose-6d": WEIGHTS_DIR / "ae3-tuned-pose-6d.safetensors"}
+NAMED = {"tuned-pose-6d": WEIGHTS_DIR / "ae3-tuned-pose-6d.safetensors",
+         "tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors", "grasp-aware": WEIGHTS_DIR / "ae3.safetensors",
+         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors"}
 """Shipped checkpoints by name (``--weights NAME``)."""
-DEFAULT = "tuned-pose"
+DEFAULT = "tuned-pose-6d"
 """The name of the weights a command loads without ``--weights``."""
 SHIPPED = NAMED[DEFAULT]
 """The default shipped checkpoint."""
@@ -62,5 +63,5 @@ def load(path: str | Path | None = None):
 
 
 def names_help() -> str:
-    """The shipped names for a ``--weights`` help text, the default first: "tuned-pose (the default), ..."."""
+    """The shipped names for a ``--weights`` help text, the default first: "tuned-pose-6d (the default), ..."."""
     return ", ".join(f"{n} (the default)" if n == DEFAULT else n for n in NAMED)
