@@ -520,21 +520,29 @@ def test_the_reopen_held_out_tables_come_from_the_committed_records():
     """docs/grasp-aware.md, `latent-aligned-reopen` held out: its records merged with the two earlier held-out
     experiments' give the doc's agent and improvement rows, which meet the goals against `pose` after target
     changes and against `pose-learned-start`, and miss the one against `pose-reanchored`."""
+    low = _held_out_rows_in_doc(("adapt-reopen", "adapt-aligned", "adapt-tuned-pose"),
+                                ("pose", "pose-reanchored", "pose-learned-start", "pose-knn-prior", "latent-aligned",
+                                 "latent-gated"), 1600, "latent-aligned-reopen", ("latent-aligned-reopen",), 3 + 18)
+    assert low("pose", "target") > 0 and low("pose-learned-start", "all") > 0 and low("pose-reanchored", "all") < 0
+
+
+def _held_out_rows_in_doc(folders, baselines, runs, candidate, agents, count, tags=None):
+    """Check that the merged held-out report's rows of ``agents`` and of ``candidate vs *`` (``count`` of them)
+    are in docs/grasp-aware.md; -> low(baseline, kind): the lower end of that phase-2 interval."""
     import re
 
-    table, doc = _held_out_table(("adapt-reopen", "adapt-aligned", "adapt-tuned-pose"),
-                                 ("pose", "pose-reanchored", "pose-learned-start", "pose-knn-prior", "latent-aligned",
-                                  "latent-gated"), 1600)
-    rows = [x for x in table.splitlines() if x.startswith(("| latent-aligned-reopen |", "| latent-aligned-reopen vs "))]
-    assert len(rows) == 3 + 18
+    table, doc = _held_out_table(folders, baselines, runs, tags)
+    rows = [x for x in table.splitlines()
+            if x.startswith(tuple(f"| {a} |" for a in agents) + (f"| {candidate} vs ",))]
+    assert len(rows) == count
     for row in rows:
         assert row in doc, row
 
     def low(baseline: str, kind: str) -> float:
-        line = next(x for x in rows if x.startswith(f"| latent-aligned-reopen vs {baseline} | {kind} |"))
+        line = next(x for x in rows if x.startswith(f"| {candidate} vs {baseline} | {kind} |"))
         return float(re.findall(r"-?\d+\.\d+", line.split("|")[3])[1])
 
-    assert low("pose", "target") > 0 and low("pose-learned-start", "all") > 0 and low("pose-reanchored", "all") < 0
+    return low
 
 
 def test_the_whitened_validation_rows_come_from_the_committed_records():
@@ -730,24 +738,13 @@ def test_the_6d_held_out_tables_come_from_the_committed_records():
     """docs/grasp-aware.md, the held-out run with `tuned-pose-6d`: its records, tagged, merged with the earlier
     held-out experiments' give the doc's agent and improvement rows, which beat `pose-reanchored` and
     `pose-learned-start` with intervals above 0; the sweep's rows and run-by-run comparisons are the records'."""
-    import re
-
     from grammargrasp.sweep import paired
 
-    table, doc = _held_out_table(("adapt-6d", "adapt-reopen", "adapt-tuned-pose"),
-                                 ("pose", "pose-reanchored", "pose-learned-start@6d", "pose-learned-start",
-                                  "pose-knn-prior", "latent-aligned-reopen"), 1600, tags=("6d", "-", "-"))
-    rows = [x for x in table.splitlines()
-            if x.startswith(("| latent-aligned-reopen@6d |", "| pose-learned-start@6d |",
-                             "| latent-aligned-reopen@6d vs "))]
-    assert len(rows) == 6 + 18
-    for row in rows:
-        assert row in doc, row
-
-    def low(baseline: str, kind: str) -> float:
-        line = next(x for x in rows if x.startswith(f"| latent-aligned-reopen@6d vs {baseline} | {kind} |"))
-        return float(re.findall(r"-?\d+\.\d+", line.split("|")[3])[1])
-
+    low = _held_out_rows_in_doc(("adapt-6d", "adapt-reopen", "adapt-tuned-pose"),
+                                ("pose", "pose-reanchored", "pose-learned-start@6d", "pose-learned-start",
+                                 "pose-knn-prior", "latent-aligned-reopen"), 1600, "latent-aligned-reopen@6d",
+                                ("latent-aligned-reopen@6d", "pose-learned-start@6d"), 6 + 18, tags=("6d", "-", "-"))
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     assert low("pose-reanchored", "all") > 0 and low("pose-learned-start@6d", "all") > 0 and low("pose", "target") > 0
 
     def load(name):
