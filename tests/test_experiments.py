@@ -116,6 +116,16 @@ def test_explore_command_finds_and_writes_the_best_grasp(files, tmp_path):
                     str(tmp_path / "run"))
     assert again.returncode == 2 and "--resume" in again.stderr
     assert json.loads((tmp_path / "run" / "settings.json").read_text())["latent_basis"] == "decoder"  # the default
+    assert r["weights"] == str(files["weights"]) and f"weights {files['weights']}" in proc.stdout
+    settings = json.loads((tmp_path / "run" / "settings.json").read_text())
+    assert settings["weights"] == str(files["weights"])
+    (tmp_path / "run" / "settings.json").write_text(json.dumps({**settings, "weights": None}))  # an older run
+    unnamed = run_cli("explore", "--target", f"{files['targets']}:0", "--out", str(tmp_path / "run"), "--resume",
+                      "--budget", "20")
+    assert unnamed.returncode == 2 and "does not name its weights" in unnamed.stderr
+    named = run_cli("explore", "--target", f"{files['targets']}:0", "--weights", str(files["weights"]), "--out",
+                    str(tmp_path / "run"), "--resume", "--budget", "20")
+    assert named.returncode == 0, named.stderr
     axes = run_cli("explore", "--target", f"{files['targets']}:0", "--fingertip", "flat", "--weights",
                    str(files["weights"]), "--budget", "20", "--latent-basis", "axes", "--out", str(tmp_path / "axes"))
     assert axes.returncode == 0, axes.stderr
@@ -176,7 +186,8 @@ def test_adapt_command_refuses_bad_arguments_in_one_line(files, tmp_path):
 
     cases = [(["--workers", "0"], "--workers"), (["--address", "auto"], "--address"),
              (["--agents", "latent,bogus"], "bogus"), (["--threshold", "1.5"], "--threshold"),
-             (["--baselines", "pose,bogus"], "bogus"), (["--agents", "pose-knn-prior"], "--grasps")]
+             (["--baselines", "pose,bogus"], "bogus"), (["--agents", "pose-knn-prior"], "--grasps"),
+             (["--agents", "pose", "--baselines", "latent"], "latent not among the agents of --agents")]
     for extra, needle in cases:
         proc = run_cli(*_adapt_args(files, tmp_path / "bad", *extra))
         assert proc.returncode == 2 and needle in proc.stderr, (extra, proc.stderr)
@@ -234,7 +245,8 @@ def test_adapt_report_tags_tell_one_agent_run_with_two_weights_apart(tmp_path):
         (tmp_path / "b" / "summary.json").read_text())["improvement"]
     for extra, message in ((["--tag", "6d"], "1 tag(s) for 2 RECORDS"), ([], "in two of the files"),
                            (["--tag", "-", "a@b"], "holds '@'"),
-                           (["--tag", "-", "6d", "--baselines", "nope@6d"], "unknown agent")):
+                           (["--tag", "-", "6d", "--baselines", "nope@6d"], "unknown agent"),
+                           (["--tag", "-", "6d", "--baselines", "pose"], "pose not among the agents of the records")):
         bad = run_cli("adapt", "--report", str(base), str(six), *extra, "--out", str(tmp_path / "x"))
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
     alone = run_cli("adapt", "--tag", "6d", "--targets", "t.h5", "--fingertips", "f.h5", "--out", str(tmp_path / "y"))

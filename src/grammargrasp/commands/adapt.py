@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"AE3 checkpoint or run folder, or a shipped name: {names_help()} "
                    "(random-pairing: the paper's pairing, for the ablation)")
     p.add_argument("--agents", default=",".join(DEFAULT_AGENTS),
-                   help=f"comma-separated agents of {', '.join(AGENTS)} (default all)")
+                   help=f"comma-separated agents of {', '.join(AGENTS)} (default {','.join(DEFAULT_AGENTS)})")
     p.add_argument("--split", choices=SPLITS, default="test",
                    help="task pool: the weights' held-out test split (default), val, train (seen tasks) or all")
     p.add_argument("--pairs", type=positive_int, default=20, help="change pairs of each kind (default 20)")
@@ -156,8 +156,20 @@ def merge_runs(paths: list[Path], tags: list[str] | None = None) -> tuple[list, 
     return records, settings
 
 
+def _check_baselines_ran(asked: tuple[str, ...] | None, agents, where: str) -> None:
+    """A clear error for an explicit --baselines name that is not among ``agents`` (it would compare nothing)."""
+    from ..errors import InputError
+
+    missing = [b for b in asked or () if b not in set(agents)]
+    if missing:
+        raise InputError(f"--baselines: {', '.join(missing)} not among the agents of {where} "
+                         f"({', '.join(sorted(set(agents)))}): name agents that ran, or merge and tag record files "
+                         "with --report ... --tag")
+
+
 def report_command(args: argparse.Namespace) -> dict:
     records, settings = merge_runs(list(args.report), args.tag)
+    _check_baselines_ran(_baselines(args), [r.agent for r in records], "the records")
     window = (settings or {}).get("window", args.window)
     threshold = (settings or {}).get("threshold", args.threshold)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -177,6 +189,7 @@ def adapt_command(args: argparse.Namespace) -> dict:
         raise InputError("--tag names the agents of --report RECORDS files: use it with --report")
     if args.targets is None or args.fingertips is None:
         raise InputError("--targets and --fingertips are required (or --report RECORDS to rebuild a report)")
+    _check_baselines_ran(_baselines(args), _names(args.agents), "--agents")
     config = AdaptExperiment(pairs_per_kind=args.pairs, seeds=args.seeds, budget=args.budget, window=args.window,
                              threshold=args.threshold, presearch=args.presearch, explorer=args.explorer,
                              kinds=_names(args.changes), agents=_names(args.agents), split=args.split,

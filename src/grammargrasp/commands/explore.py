@@ -20,8 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "explore", help="find a grasp of a part: PoWER in AE3's latent space (or the raw pose), in MuJoCo",
-        description="Encode the part, the fingertip and a top-down prior pose into z_C with the Grammarizer, "
-        "then let PoWER perturb z_C; every decoded pose is executed in MuJoCo on the true part and fingertip. "
+        description="Encode the part and the fingertip into z_C with the Grammarizer, start from the grasp head's "
+        "learnt start (grasp-aware weights; a top-down prior pose with the random-pairing ones), then let PoWER "
+        "perturb z_C; every decoded pose is executed in MuJoCo on the true part and fingertip. "
         "Stops when 80% of the last 20 episodes succeed (eq. 28) or the budget is spent; prints and writes "
         "the best grasp. Every episode is logged (OUT/episodes.jsonl); --resume continues a killed run.")
     p.add_argument("--target", required=True, help=TARGET_HELP)
@@ -71,22 +72,29 @@ def explore_command(args: argparse.Namespace) -> dict:
         grid = grammarizer.ae1.config.grid_n
     sample = resolve_target(args.target, args.units, grid)
     check_graspable(sample)  # a refused part gets its one-line error, not a range warning before it
-    named = args.weights is None or args.weights in weights.NAMED
-    warn_outside(sample.physical, side, f"the {args.weights or 'grasp-aware'} weights" if named
-                 else f"the weights {args.weights}", target_size(sample))
+    used = None if args.space != "latent" else args.weights or weights.DEFAULT  # what settings.json records
+    named = used in weights.NAMED
+    warn_outside(sample.physical, side, f"the {used} weights" if named else f"the weights {used}",
+                 target_size(sample))
     tip = resolve_fingertip(args.fingertip)
     env = Environment.parse(args.environment) if args.environment else None
     log = args.out / "episodes.jsonl"
     if log.exists() and not args.resume:
         raise InputError(f"{args.out} already holds a run: pass --resume to continue it, or choose another --out")
     settings = {"target": args.target, "units": args.units, "fingertip": args.fingertip, "space": args.space,
-                "weights": args.weights, "explorer": args.explorer, "budget": args.budget, "seed": args.seed,
+                "weights": used, "explorer": args.explorer, "budget": args.budget, "seed": args.seed,
                 "penalty_on": args.penalty_on, "latent_basis": args.latent_basis,
                 "environment": None if env is None else list(env.vector) + [env.gravity]}
     settings_file = args.out / "settings.json"
     if args.resume and settings_file.exists():
-        check_same_settings({"latent_basis": "axes", **json.loads(settings_file.read_text())},
-                            settings, args.out, "a run",
+        stored = {"latent_basis": "axes", **json.loads(settings_file.read_text())}
+        if stored.get("weights") is None and used is not None:  # a run from before the settings named the default
+            if args.weights is None:
+                raise InputError(f"{args.out} holds a run whose settings.json does not name its weights (it ran with "
+                                 f"the default of its day; the default is now {weights.DEFAULT}): resume it with "
+                                 "--weights NAME, the weights it ran with (tuned-pose before 2026-12-22)")
+            stored["weights"] = used
+        check_same_settings(stored, settings, args.out, "a run",
                             "resume with the same settings, or choose another --out")
     args.out.mkdir(parents=True, exist_ok=True)
     if not settings_file.exists() or not args.resume:
@@ -94,7 +102,8 @@ def explore_command(args: argparse.Namespace) -> dict:
     r = explore_part(sample, tip, grammarizer, args.space, args.explorer, args.budget, args.seed, env, log,
                      resume=args.resume, backend="process" if args.workers > 1 else "serial", workers=args.workers,
                      penalty_on=args.penalty_on, basis=args.latent_basis)
-    result = {"target": sample.source, "fingertip": args.fingertip, "space": args.space, "explorer": args.explorer,
+    result = {"target": sample.source, "fingertip": args.fingertip, "space": args.space, "weights": used,
+              "explorer": args.explorer,
               "budget": args.budget, "seed": args.seed, "episodes": r.episodes, "success_rate": r.success_rate,
               "reached_80pct_at_episode": r.reached_at, "wall_time_s": r.wall_time_s,
               "best_pose": [float(v) for v in r.best_pose], "best_quality": r.best_reward,
@@ -118,7 +127,8 @@ def _explore(args: argparse.Namespace) -> int:
     pose = ", ".join(f"{v:.4f}" for v in r["best_pose"])
     reached = (f"80% success reached at episode {r['reached_80pct_at_episode']}" if r["reached_80pct_at_episode"]
                else "80% success not reached")
-    print(f"{r['episodes']} episodes in {r['wall_time_s']:.1f} s ({r['space']} space, {r['explorer']}): "
+    how = f"{r['space']} space, {r['explorer']}" + (f", weights {r['weights']}" if r["weights"] else "")
+    print(f"{r['episodes']} episodes in {r['wall_time_s']:.1f} s ({how}): "
           f"{r['success_rate']:.0%} succeeded; {reached}")
     verdict = "HELD" if o["success"] else f"FAILED ({o['failure_reason']})"
     force = o["least_holding_force_N"]
