@@ -267,6 +267,9 @@ def _parser() -> argparse.ArgumentParser:
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--norm", "group"], "give them to train ae1 / ae2"),
     (["train", "ae2", "--data", "f.h5", "--feature-weight", "2"], "give it to train ae1"),
     (["train", "ae2", "--data", "f.h5", "--class-weight", "1"], "class head on AE1's z_T"),
+    (["train", "ae1", "--data", "t.h5", "--target-rows", "64"], "give them to train ae3 --grasps"),
+    (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--target-rows", "64"], "give grasps"),
+    (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--grasps", "g.h5", "--target-rows", "-1"], ">= 0"),
 ])
 def test_train_cli_refuses_misplaced_options(argv: list[str], message: str) -> None:
     args = _parser().parse_args(argv)

@@ -712,6 +712,58 @@ def test_tuned_pose_encoder_learns_with_ae3_and_resumes_bit_identically(files, t
         AE3Config(data="t", fingertips="f", ae1="a", ae2="b", grasps="g", tune_pose="all")
 
 
+def test_target_rows_make_ae3_carry_targets_beyond_the_grasp_pairs_and_resume_bit_identically(files, tmp_path):
+    """--target-rows: each batch also asks AE3 for the z_T of targets drawn from the whole split. Against the
+    same recipe without them, the z_T slots of the targets the grasp pairs never hold come back
+    closer; the term is logged, a resumed run gives the same bytes, and K = 0 leaves the recipe untouched."""
+    from safetensors.torch import load_file
+
+    from grammargrasp.train import AE3Config, train_ae3
+    from grammargrasp.train.data import load_fingertips, load_targets, split_by_group
+    from grammargrasp.train.grasp import _encode_rows, frozen_encodings, load_grasps
+
+    kw = dict(data=str(files["targets"]), fingertips=str(files["fingertips"]), ae1=str(files["weights"]),
+              ae2=str(files["weights"]), grasps=str(files["grasps"]), latent=5, hidden=(12,), batch_size=16,
+              threads=1, pose_steps=20, bank=16, head_hidden=(8,), epochs=6, patience=6)
+    plain = train_ae3(AE3Config(out=str(tmp_path / "p"), **kw))
+    zero = train_ae3(AE3Config(out=str(tmp_path / "z"), target_rows=0, target_weight=3.0, **kw))
+    a, z = load_file(plain.checkpoint), load_file(zero.checkpoint)
+    assert all(torch.equal(a[k], z[k]) for k in a)  # no rows: the weight is never used
+    rows = dict(target_rows=32, target_weight=4.0)
+    full = train_ae3(AE3Config(out=str(tmp_path / "a"), **rows, **kw))
+    train_ae3(AE3Config(out=str(tmp_path / "b"), **rows, **{**kw, "epochs": 3}))
+    resumed = train_ae3(AE3Config(out=str(tmp_path / "b"), **rows, **kw), resume=True)
+    f, r = load_file(full.checkpoint), load_file(resumed.checkpoint)
+    assert f.keys() == r.keys() and all(torch.equal(f[k], r[k]) for k in f)
+    assert "val_target_rows" in (tmp_path / "a" / "log.csv").read_text()
+    assert any(not torch.equal(f[k], a[k]) for k in a if k.startswith("ae3."))
+
+    targets = load_targets(files["targets"])
+    split = split_by_group(targets.part_index, 0.1, 0.1, 0, "parts")
+    grasps, tips = load_grasps(files["grasps"]), load_fingertips(files["fingertips"])
+    pos = torch.from_numpy(np.flatnonzero(grasps.success.numpy() > 0.5))
+    in_pairs = set(grasps.target.tolist())
+    val = torch.from_numpy(np.array([i for i in range(len(targets)) if i not in in_pairs]))
+    assert len(val) >= 10 and len(set(split["train"]) & set(val.tolist())) < len(val)  # held-out parts among them
+
+    def z_t_error(checkpoint) -> float:
+        g, _ = ckpt.load_grammarizer(checkpoint)
+        z_t = _encode_rows(lambda i: g.ae1.encode(targets.voxels[val[i]], targets.physical[val[i]],
+                                                  targets.environment[val[i]]), len(val))
+        m = z_t.shape[1]
+        beside = frozen_encodings(g.ae1, g.ae2, grasps, targets, tips)(pos)[:, m:]  # F_G, F_p of real grasps
+        zgt = torch.cat([z_t, beside[torch.arange(len(val)) % len(beside)]], dim=1)
+        with torch.no_grad():
+            back = g.ae3.decode(g.ae3.encode(zgt))
+        return float((g.ae3.normalise(back) - g.ae3.normalise(zgt))[:, :m].square().mean())
+
+    assert z_t_error(full.checkpoint) < 0.9 * z_t_error(plain.checkpoint)
+    with pytest.raises(ValueError, match="grasps"):
+        AE3Config(data="t", fingertips="f", ae1="a", ae2="b", target_rows=8)
+    with pytest.raises(ValueError, match=">= 0"):
+        AE3Config(data="t", fingertips="f", ae1="a", ae2="b", grasps="g", target_rows=-1)
+
+
 def test_evaluate_head_reports_both_aucs(files, tmp_path):
     from conftest import run_cli
 

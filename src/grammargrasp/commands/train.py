@@ -51,6 +51,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "fingertip_target (implies --mask; default 0.5,0.2,0.2,0.1)")
     p.add_argument("--mask-weight", type=float, default=0.5,
                    help="weight of the masked copies' terms in the training loss (--mask; default 0.5)")
+    p.add_argument("--target-rows", type=int, default=0, metavar="K",
+                   help="K extra targets a batch (ae3 --grasps), drawn from every target sample of the split, each "
+                   "beside the fingertip and pose of a successful grasp of the batch; AE3 must give back their z_T, "
+                   "so z_C carries any part, not only the grasp pairs' (default 0, none; docs/autoencoders.md)")
+    p.add_argument("--target-weight", type=float, default=1.0,
+                   help="weight of the --target-rows term (default 1)")
     p.add_argument("--channels", metavar="C1,C2,C3",
                    help="Conv3d channels of the three voxel stages (ae1, ae2; default 8,32,64)")
     p.add_argument("--norm", choices=VOXEL_NORMS, default="none",
@@ -132,6 +138,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--feature-weight weighs AE1's target voxels: give it to train ae1")
     if args.model != "ae2" and args.rotation != "quat":
         raise InputError("--rotation sets AE2's pose decoder: give it to train ae2 (AE3 takes AE2 as it is)")
+    if args.model != "ae3" and (args.target_rows or args.target_weight != 1.0):
+        raise InputError("--target-rows and --target-weight shape AE3's grasp-aware training: give them to "
+                         "train ae3 --grasps")
     if args.model != "ae1" and args.class_weight:
         raise InputError("--class-weight trains a class head on AE1's z_T: give it to train ae1")
     try:
@@ -149,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
             cfg, fn = AE3Config(data=args.data, fingertips=args.fingertips, ae1=ae1, ae2=ae2,
                                 grasps=args.grasps or "", head_weight=args.head_weight,
                                 tune_pose=args.tune_pose, pose_path_weight=args.pose_path_weight,
-                                mask_schedule=_schedule(args), mask_weight=args.mask_weight, **common), train_ae3
+                                mask_schedule=_schedule(args), mask_weight=args.mask_weight,
+                                target_rows=args.target_rows, target_weight=args.target_weight, **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
     res = fn(cfg, resume=args.resume)

@@ -183,6 +183,13 @@ class AE3Config(TrainConfig):
     mask_weight: float = 0.5
     """Weight of the masked copies' reconstruction and pose terms beside the unmasked ones, in the training
     loss only: the validation loss (early stopping, the best epoch) is the unmasked AE3's."""
+    target_rows: int = 0
+    """Grasp-aware only (train/grasp.py): extra targets per batch, drawn from every target sample of the
+    split (not only the grasp pairs' few), each beside the F_G and F_p of a successful grasp of the batch;
+    AE3 must give back their z_T slots. The grasp triples teach where grasps are, these rows teach z_C to
+    carry any part. 0: none (the shipped recipes)."""
+    target_weight: float = 1.0
+    """Weight of the ``target_rows`` term (their z_T slots' standardised squared error)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -192,6 +199,11 @@ class AE3Config(TrainConfig):
             raise ValueError(f"tune_pose {self.tune_pose!r} (--tune-pose): choose one of {', '.join(TUNE_POSE)}")
         if self.tune_pose != "none" and not self.grasps:
             raise ValueError("--tune-pose trains the pose code on grasps: give grasps (--grasps)")
+        if self.target_rows < 0 or self.target_weight < 0:
+            raise ValueError("target_rows (--target-rows) and target_weight (--target-weight) must be >= 0")
+        if self.target_rows and not self.grasps:
+            raise ValueError("--target-rows adds targets to the grasp triples: give grasps (--grasps); the "
+                             "random pairing already draws every target")
         if self.pose_path_weight < 0:
             raise ValueError("pose_path_weight (--pose-path-weight) must be >= 0")
         if self.mask_schedule is not None:

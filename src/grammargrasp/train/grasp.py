@@ -15,6 +15,11 @@ Three steps, all on the training split of the grasp dataset (its pairs keep the 
    AE2's own pose round trip (every candidate, ``pose_path_weight``) keeps F_p a code of the pose; the
    reconstruction targets are the detached F_p.
 
+With ``target_rows`` (``--target-rows K``) every batch also carries K targets drawn from all the target
+samples of the split, each beside the F_G and F_p of one of the batch's successful grasps; only their z_T
+slots are asked back. The grasp pairs hold about a thousand training parts, the target dataset a hundred
+times more samples: these rows make z_C carry any part while the triples alone say where grasps are.
+
 The head also stores a bank of successful training grasps, relative to their part's centre of mass,
 from which :meth:`Grammarizer.start_candidates` picks the learnt start of a new pair.
 """
@@ -196,6 +201,33 @@ def _target_train_rows(targets: TargetArrays, cfg: AE3Config) -> torch.Tensor:
     return torch.from_numpy(rows["train"])
 
 
+@torch.no_grad()
+def _target_pool(ae1, targets: TargetArrays, cfg: AE3Config) -> dict[str, torch.Tensor]:
+    """z_T of every target sample of the training and the validation split (``AE3Config.target_rows``)."""
+    rows = split_by_group(targets.part_index, cfg.val_fraction, cfg.test_fraction, cfg.split_seed, "parts")
+
+    def encode(r: torch.Tensor) -> torch.Tensor:
+        return _encode_rows(lambda i: ae1.encode(targets.voxels[r[i]], targets.physical[r[i]],
+                                                 targets.environment[r[i]]), len(r))
+
+    return {split: encode(torch.from_numpy(rows[split])) for split in ("train", "val")}
+
+
+def _target_term(ae3, pool: torch.Tensor, partners: torch.Tensor, k: int, noise: float,
+                 gen: torch.Generator) -> torch.Tensor:
+    """``k`` targets of ``pool`` (z_T rows), each beside the [F_G, F_p] of a row of ``partners`` (successful
+    grasps of the batch), through AE3 (z_C + noise) -> the standardised squared error of their z_T slots."""
+    pick = torch.randint(0, len(pool), (k,), generator=gen)
+    partner = torch.randint(0, len(partners), (k,), generator=gen)
+    dev = partners.device
+    zx = torch.cat([pool[pick].to(dev), partners[partner]], dim=1)
+    z_c = ae3.encode(zx)
+    if noise > 0:
+        z_c = z_c + noise * torch.randn(z_c.shape, generator=gen).to(dev)
+    m_t = ae3.config.target_latent
+    return (ae3.normalise(zx) - ae3.decode_normalised(z_c))[:, :m_t].square().mean()
+
+
 def _recon_terms(ae3, ae2, z_c: torch.Tensor, zgt: torch.Tensor, true_pose: torch.Tensor, noise: float,
                  gen: torch.Generator, k_g: int) -> dict[str, torch.Tensor]:
     """Eq. (18)'s reconstruction terms of positives: z_C (+ noise) decoded against the whole z_GT."""
@@ -253,6 +285,10 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
             parts_trained["pose_decoder"] = ae2.pose_decoder
     trainable = torch.nn.ModuleDict(parts_trained).to(dev)
     model = Grammarizer(ae1, ae2, ae3, head)
+    pool = _target_pool(ae1, targets, cfg) if cfg.target_rows else None
+    if pool is not None:
+        log.info("target rows: %d a batch from %d training / %d validation target samples", cfg.target_rows,
+                 len(pool["train"]), len(pool["val"]))
 
     def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
         zgt = z_gt(rows).to(dev)  # with tune_pose: F_p carries the encoder's gradient
@@ -277,12 +313,20 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
                     total = total + cfg.mask_weight * sum(_weigh(cfg, masked).values())  # the best epoch follow
                     # the recipe's own criterion; the masked terms are still logged (val_masked_*)
                 parts |= {f"masked_{k}": v for k, v in masked.items()}
+            if pool is not None:  # drawn after the noise and the masks: without target rows nothing moves
+                m_t = ae3.config.target_latent
+                parts["target_rows"] = _target_term(ae3, pool["train" if ae3.training else "val"],
+                                                    zgt[pos].detach()[:, m_t:], cfg.target_rows,
+                                                    cfg.latent_noise, gen)
+                total = total + cfg.target_weight * parts["target_rows"]
         else:
             zero = z_c.sum() * 0.0
             parts = {"recon": zero, "latent_t": zero, "latent_g": zero, "pose": zero}
             total = zero
             if cfg.mask_schedule is not None:
                 parts |= {f"masked_{k}": zero for k in ("recon", "latent_t", "latent_g", "pose")}
+            if pool is not None:
+                parts["target_rows"] = zero
         total = total + cfg.head_weight * l_head + cfg.quality_weight * l_qual
         extra = {}
         if tune:  # AE2's own pose round trip stays exact: F_p must still decode to the pose without AE3
