@@ -19,6 +19,7 @@ from grammargrasp.rotations import quat_to_matrix
 from grammargrasp.targets import CUBE_ROTATIONS, TargetConfig, generate_targets
 from grammargrasp.train import load_targets, split_by_group
 from grammargrasp.train.data import load_target_extras
+from grammargrasp.weights import DEFAULT
 
 torch.set_num_threads(1)
 TINY = dict(channels=(2, 4, 4), hidden=16, batch_size=8, threads=1)
@@ -225,7 +226,7 @@ def test_cube_rotations_keep_a_100_mm_stock_axis_aligned(tmp_path: Path) -> None
 
 @pytest.mark.parametrize("argv, weights, heavy", [
     (["grasp", "--target", "box:0.1", "--pose", "0,0,0.02,0,1,0,0"], "the shipped weights", True),
-    (["explore", "--target", "box:0.1,0.05,0.05", "--budget", "1", "--out", "e"], "the grasp-aware weights", False),
+    (["explore", "--target", "box:0.1,0.05,0.05", "--budget", "1", "--out", "e"], f"the {DEFAULT} weights", False),
 ])
 def test_grasp_and_explore_warn_about_a_part_outside_the_training_range(argv: list[str], weights: str, heavy: bool,
                                                                         tmp_path: Path) -> None:
