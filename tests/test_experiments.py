@@ -800,6 +800,9 @@ def test_sweep_command_same_records_for_any_worker_count_and_resumes(files, tmp_
     assert "| latent |" in one.stdout and "| pose |" in one.stdout
     again = run_cli(*args, "--workers", "1", "--out", str(tmp_path / "a"))  # all done: the same file back
     assert again.returncode == 0 and (tmp_path / "a" / "records.jsonl").read_text() == recs
+    folder = [str(Path(files["weights"]).parent) if a == str(files["weights"]) else a for a in args]
+    by_folder = run_cli(*folder, "--workers", "1", "--out", str(tmp_path / "a"))  # the run folder names the same file
+    assert by_folder.returncode == 0 and (tmp_path / "a" / "records.jsonl").read_text() == recs, by_folder.stderr
     other = run_cli(*args[:-1], "11", "--out", str(tmp_path / "a"))
     assert other.returncode == 2 and "other settings (budget)" in other.stderr
     bad = run_cli(*args[:-4], "--families", "spoon", "--out", str(tmp_path / "c"))

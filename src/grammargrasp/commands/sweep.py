@@ -59,7 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .. import weights as shipped
-    from ..checkpoint import read_sidecar
+    from ..checkpoint import model_paths, read_sidecar
     from ..errors import InputError
     from ..output import strict_json, write_json, write_text
     from ..runfolder import check_same_settings
@@ -71,8 +71,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--targets is required: give the target dataset (.h5) the weights were trained on")
     if args.out.exists() and not args.out.is_dir():
         raise InputError(f"--out {args.out} is a file: give a folder")
-    weights = str(shipped.resolve(args.weights))
-    training = read_sidecar(weights).get("training", {})
+    weights = str(model_paths(shipped.resolve(args.weights), "ae3")[0])  # a run folder -> its ae3.safetensors
+    training = read_sidecar(weights, "ae3").get("training", {})
     families = tuple(f for f in args.families.split(",") if f)
     spaces = tuple(s for s in args.spaces.split(",") if s)
     runs = plan(str(args.targets), training, args.per_class, families, args.seeds, args.split, spaces)
