@@ -268,6 +268,8 @@ def _parser() -> argparse.ArgumentParser:
     (["train", "ae2", "--data", "f.h5", "--feature-weight", "2"], "give it to train ae1"),
     (["train", "ae2", "--data", "f.h5", "--class-weight", "1"], "class head on AE1's z_T"),
     (["train", "ae1", "--data", "t.h5", "--target-rows", "64"], "give them to train ae3 --grasps"),
+    (["train", "ae2", "--data", "f.h5", "--fusion-hidden", "64,64"], "give it to train ae3"),
+    (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--fusion-hidden", "64,x"], "positive layer widths"),
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--target-rows", "64"], "give grasps"),
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--grasps", "g.h5", "--target-rows", "-1"], ">= 0"),
 ])

@@ -764,6 +764,19 @@ def test_target_rows_make_ae3_carry_targets_beyond_the_grasp_pairs_and_resume_bi
         AE3Config(data="t", fingertips="f", ae1="a", ae2="b", grasps="g", target_rows=-1)
 
 
+def test_train_ae3_cli_passes_target_rows_and_fusion_widths_through(files, tmp_path):
+    from conftest import run_cli
+
+    proc = run_cli("train", "ae3", "--data", str(files["targets"]), "--fingertips", str(files["fingertips"]),
+                   "--ae1", str(files["weights"]), "--ae2", str(files["weights"]), "--grasps", str(files["grasps"]),
+                   "--epochs", "1", "--batch-size", "16", "--latent", "5", "--threads", "1", "--target-rows", "8",
+                   "--target-weight", "2", "--fusion-hidden", "16,8", "--out", str(tmp_path / "r"))
+    assert proc.returncode == 0, proc.stderr
+    g, side = ckpt.load_grammarizer(tmp_path / "r")
+    assert tuple(g.ae3.config.hidden) == (16, 8)
+    assert (side["training"]["target_rows"], side["training"]["target_weight"]) == (8, 2.0)
+
+
 def test_evaluate_head_reports_both_aucs(files, tmp_path):
     from conftest import run_cli
 

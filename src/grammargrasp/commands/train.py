@@ -57,6 +57,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "so z_C carries any part, not only the grasp pairs' (default 0, none; docs/autoencoders.md)")
     p.add_argument("--target-weight", type=float, default=1.0,
                    help="weight of the --target-rows term (default 1)")
+    p.add_argument("--fusion-hidden", metavar="W1,W2,...",
+                   help="AE3's encoder MLP widths, mirrored by its decoder (ae3; default 128,128)")
     p.add_argument("--channels", metavar="C1,C2,C3",
                    help="Conv3d channels of the three voxel stages (ae1, ae2; default 8,32,64)")
     p.add_argument("--norm", choices=VOXEL_NORMS, default="none",
@@ -107,6 +109,17 @@ def _channels(text: str) -> tuple[int, int, int]:
     return values  # type: ignore[return-value]
 
 
+def _widths(text: str) -> tuple[int, ...]:
+    """--fusion-hidden W1,W2,... -> positive ints."""
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if not values or min(values) < 1:
+        raise InputError(f"--fusion-hidden {text!r}: give positive layer widths, e.g. 128,128")
+    return values
+
+
 def _schedule(args: argparse.Namespace) -> tuple[float, ...] | None:
     """--mask / --mask-schedule -> AE3Config.mask_schedule (None: the unmasked AE3)."""
     if args.mask_schedule:
@@ -141,6 +154,8 @@ def run(args: argparse.Namespace) -> int:
     if args.model != "ae3" and (args.target_rows or args.target_weight != 1.0):
         raise InputError("--target-rows and --target-weight shape AE3's grasp-aware training: give them to "
                          "train ae3 --grasps")
+    if args.model != "ae3" and args.fusion_hidden:
+        raise InputError("--fusion-hidden sets AE3's MLP: give it to train ae3 (--channels shapes AE1 and AE2)")
     if args.model != "ae1" and args.class_weight:
         raise InputError("--class-weight trains a class head on AE1's z_T: give it to train ae1")
     try:
@@ -159,7 +174,9 @@ def run(args: argparse.Namespace) -> int:
                                 grasps=args.grasps or "", head_weight=args.head_weight,
                                 tune_pose=args.tune_pose, pose_path_weight=args.pose_path_weight,
                                 mask_schedule=_schedule(args), mask_weight=args.mask_weight,
-                                target_rows=args.target_rows, target_weight=args.target_weight, **common), train_ae3
+                                target_rows=args.target_rows, target_weight=args.target_weight,
+                                **({"hidden": _widths(args.fusion_hidden)} if args.fusion_hidden else {}),
+                                **common), train_ae3
     except ValueError as exc:
         raise InputError(str(exc)) from None
     res = fn(cfg, resume=args.resume)
