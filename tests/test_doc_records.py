@@ -646,6 +646,28 @@ def test_the_paper_size_ae2_rotation_rows_come_from_the_committed_runs():
     assert evals[0]["pose_error_deg"] == quat["pose_error_deg"]  # the baseline, scored again, bit for bit
 
 
+def test_the_target_rows_screen_comes_from_the_committed_runs():
+    """docs/autoencoders.md, "AE3 on every target": the validation rows rebuilt from the committed run folders
+    and metrics (the default's row from its own training folder), the held-out figures from the test-split
+    JSON, and the committed weights are the ones the screen and the test split scored."""
+    from grammargrasp.report import ablation_table
+
+    folder = ROOT / "docs" / "data" / "val-target-rows"
+    doc = (ROOT / "docs" / "autoencoders.md").read_text()
+    assert ablation_table(folder, "ae3") in doc
+    evals = {v: json.loads((folder / v / "eval.json").read_text()) for v in ("tuned-pose-6d", "rows-256")}
+    assert evals["rows-256"]["target_iou"] > evals["tuned-pose-6d"]["target_iou"]
+    side = json.loads((folder / "rows-256" / "ae3.json").read_text())
+    assert side["training"]["target_rows"] == 256 and side["weights_sha256"] == _sha256(folder / "rows-256"
+                                                                                          / "ae3.safetensors")
+    test = json.loads((folder / "test-rows-256" / "ae3_test.json").read_text())
+    head = json.loads((folder / "test-rows-256" / "head_test.json").read_text())
+    default = json.loads((ROOT / "docs" / "data" / "eval-tuned-pose-6d" / "ae3_test.json").read_text())
+    assert f"target IoU **{test['target_iou']:.3f}** against the default's {default['target_iou']:.3f}" in doc
+    assert f"The head's AUC\n  is {head['head_auc']:.3f}" in doc
+    assert f"within {head['ae3_pose_mm']:.2f} mm and {head['ae3_pose_deg']:.1f} deg" in doc
+
+
 def _sha256(path) -> str:
     import hashlib
 
@@ -694,32 +716,33 @@ def test_the_test_split_comparison_at_equal_episodes_comes_from_the_committed_re
     assert sum(same) == 23 and parted == ["rectangular_blind_slot"]
 
 
-def six_d_screen_rows() -> tuple[list[str], list[str]]:
-    """The two tables of docs/grasp-aware.md's "longer-trained autoencoders with the 6d rotation" section:
-    the validation sweeps' rows, and `latent-aligned-reopen` with each weights over both validation sets
-    (set 1 = seed 0, set 2 = seed 1; pairs prefixed by their set), against the same agent with `tuned-pose`."""
+def screen_rows(sources: dict[str, tuple[Path, Path]], base: str) -> tuple[list[str], list[str]]:
+    """A validation screen's two tables (docs/grasp-aware.md): each weights' sweep row, and
+    `latent-aligned-reopen` with each weights over both validation sets (set 1 = seed 0, set 2 = seed 1;
+    pairs prefixed by their set) against the same agent with the ``base`` weights, then each one's RMST.
+    ``sources``: label -> (sweep folder, adapt folder holding ``seed{0,1}/``), in the tables' order."""
     import dataclasses
 
     from grammargrasp.explore import summarize
     from grammargrasp.explore.adapt import read_records
 
-    data = ROOT / "docs" / "data" / "val-6d"
-    names = {"base": "tuned-pose", "A": "6d AE2", "B": "tuned-pose-6d"}
     sweep_rows = []
-    for w, label in names.items():
-        a = json.loads((data / f"sweep-{w}" / "summary.json").read_text())["spaces"]["latent"]["all"]
+    for label, (sweep, _) in sources.items():
+        a = json.loads((sweep / "summary.json").read_text())["spaces"]["latent"]["all"]
         sweep_rows.append(f"| {label} | {a['runs']} | {a['reach_rate']:.2f} | {a['median_episodes_to_80']:.0f} | "
                           f"{a['median_episodes_capped']:.0f} | {a['mean_episodes_capped']:.1f} |")
-    records = [dataclasses.replace(r, agent=names[w], pair=f"s{s}-{r.pair}")
-               for w in names for s in (0, 1) for r in read_records(data / f"adapt-{w}" / f"seed{s}" / "records.jsonl")]
-    s = summarize(records, baselines=("tuned-pose",))
+    records = [dataclasses.replace(r, agent=label, pair=f"s{s}-{r.pair}") for label, (_, adapt) in sources.items()
+               for s in (0, 1) for r in read_records(adapt / f"seed{s}" / "records.jsonl")]
+    s = summarize(records, baselines=(base,))
     rows = []
-    for w in ("A", "B"):
-        for kind, v in s["improvement"][f"{names[w]}_vs_tuned-pose"].items():
+    for label in sources:
+        if label == base:
+            continue
+        for kind, v in s["improvement"][f"{label}_vs_{base}"].items():
             cells = [f"{100 * v[ph]['value']:+.1f} % [{100 * v[ph]['ci95_low']:+.1f}, {100 * v[ph]['ci95_high']:+.1f}]"
                      for ph in ("phase2", "phase1")]
-            rows.append(f"| {names[w]} | {kind} | {cells[0]} | {cells[1]} |")
-    for label in names.values():
+            rows.append(f"| {label} | {kind} | {cells[0]} | {cells[1]} |")
+    for label in sources:
         a = s["agents"][label]
         phase2 = " / ".join(f"{a[k]['phase2_rmst_episodes']:.1f}" for k in ("all", "gripper", "target"))
         rows.append(f"| {label} | RMST | {phase2} | {a['all']['phase1_rmst_episodes']:.1f} "
@@ -728,10 +751,25 @@ def six_d_screen_rows() -> tuple[list[str], list[str]]:
 
 
 def test_the_6d_validation_screen_comes_from_the_committed_records():
-    sweep_rows, rows = six_d_screen_rows()
+    data = ROOT / "docs" / "data" / "val-6d"
+    sources = {label: (data / f"sweep-{w}", data / f"adapt-{w}")
+               for w, label in {"base": "tuned-pose", "A": "6d AE2", "B": "tuned-pose-6d"}.items()}
+    sweep_rows, rows = screen_rows(sources, "tuned-pose")
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     for line in sweep_rows + rows:
         assert line in doc, line
+
+
+def test_the_target_rows_agent_screen_comes_from_the_committed_records():
+    """docs/grasp-aware.md, "AE3 on every target: the agent screen": the validation sweep and both adapt sets
+    of `--target-rows 256` against the committed `tuned-pose-6d` ones; no interval of the screen excludes 0."""
+    v6, vt = ROOT / "docs" / "data" / "val-6d", ROOT / "docs" / "data" / "val-target-rows"
+    sweep_rows, rows = screen_rows({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
+                                    "`--target-rows 256`": (vt / "sweep-T", vt / "adapt-T")}, "tuned-pose-6d")
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for line in sweep_rows + rows:
+        assert line in doc, line
+    assert json.loads((vt / "sweep-T" / "settings.json").read_text())["split"] == "val"
 
 
 def test_the_6d_held_out_tables_come_from_the_committed_records():

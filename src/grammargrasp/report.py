@@ -108,9 +108,20 @@ def _ae2_cells(ev: dict) -> str:
             f"| {ev['pose_error_deg']:.2f} deg ({ev['pose_error_deg_median']:.2f})")
 
 
+def _ae3_cells(ev: dict) -> str:
+    """End to end (`evaluate ae3`), then the checkpoint sidecar's grasp figures (``sidecar_*``: the validation
+    split's candidates, the head's AUC and the median pose error of their successful grasps through AE3)."""
+    return (f"{ev['target_iou']:.3f} | {ev['target_feature_iou']:.3f} | {100 * ev['target_mass_rel_error']:.1f} % / "
+            f"{ev['target_com_error_mm']:.1f} mm | {ev['latent_accuracy']:.3f} | {ev['fingertip_iou']:.3f} "
+            f"| {ev['pose_error_mm']:.2f} mm, {ev['pose_error_deg']:.1f} deg | {ev['sidecar_head_auc']:.3f} "
+            f"| {ev['sidecar_pose_error_mm']:.2f} mm, {ev['sidecar_pose_error_deg']:.1f} deg")
+
+
 ABLATION_COLUMNS = {
     "ae1": (("test IoU", "above box fill", "feature IoU", "probe accuracy", "mass error", "COM error"), _ae1_cells),
     "ae2": (("test IoU", "position error (median)", "rotation error (median)"), _ae2_cells),
+    "ae3": (("target IoU", "feature IoU", "mass / COM error", "latent accuracy", "fingertip IoU",
+             "pose error, random poses", "head AUC", "pose error, successful grasps"), _ae3_cells),
 }
 """The held-out columns of :func:`ablation_table` for each model kind, and how a row's eval.json fills them."""
 
@@ -121,10 +132,10 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
     ``folder/manifest.json`` lists the variants in order (``{"variants": [{"name", "flags"}, ...],
     "data", "epochs"}``); each variant's folder holds what its two commands wrote: ``log.csv`` of
     `train KIND` (its ``seconds`` column gives the training time), ``train.json`` (its ``--json``) and
-    ``eval.json`` (`evaluate KIND --split test --json`); ``kind`` picks the columns (:data:`ABLATION_COLUMNS`).
+    ``eval.json`` (`evaluate KIND --split SPLIT --json`); ``kind`` picks the columns (:data:`ABLATION_COLUMNS`).
     A variant whose training run lives elsewhere names that run folder (``"run"``, relative to ``folder``);
     without ``train.json`` the best epoch is the run's checkpoint sidecar's and the epochs run are
-    ``log.csv``'s rows."""
+    ``log.csv``'s rows. A variant with no flags reads "(the paper's)" unless it gives ``"flags_label"``."""
     import csv
     import json
 
@@ -137,6 +148,8 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
         d = root / v["name"]
         run = root / v["run"] if "run" in v else d
         ev = json.loads((d / "eval.json").read_text())
+        if kind == "ae3":  # the grasp figures the training scored on its validation candidates
+            ev |= {f"sidecar_{k}": v for k, v in json.loads((run / "ae3.json").read_text())["metrics"].items()}
         with open(run / "log.csv", newline="") as f:
             log_rows = list(csv.DictReader(f))
         minutes = sum(float(r["seconds"]) for r in log_rows) / 60
@@ -145,6 +158,6 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
             best, ran = train["best_epoch"], train["epochs_run"]
         else:
             best, ran = json.loads((run / f"{kind}.json").read_text())["epoch"], len(log_rows)
-        flags = f"`{v['flags']}`" if v["flags"] else "(the paper's)"
+        flags = f"`{v['flags']}`" if v["flags"] else v.get("flags_label", "(the paper's)")
         rows.append(f"| {v['name']} | {flags} | {best} / {ran} | {minutes:.1f} | {cells(ev)} |")
     return "\n".join(rows)
