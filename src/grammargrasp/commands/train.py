@@ -98,26 +98,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _channels(text: str) -> tuple[int, int, int]:
-    """--channels C1,C2,C3 -> three positive ints."""
+def _ints(text: str, flag: str, what: str, example: str, count: int | None = None) -> tuple[int, ...]:
+    """A comma list of positive ints (``count`` of them, if given) for ``flag``, or a one-line InputError."""
     try:
         values = tuple(int(v) for v in text.split(","))
     except ValueError:
         values = ()
-    if len(values) != 3 or min(values) < 1:
-        raise InputError(f"--channels {text!r}: give three positive channel counts, e.g. 8,32,64")
-    return values  # type: ignore[return-value]
+    if not values or min(values) < 1 or (count is not None and len(values) != count):
+        raise InputError(f"{flag} {text!r}: give {what}, e.g. {example}")
+    return values
+
+
+def _channels(text: str) -> tuple[int, int, int]:
+    """--channels C1,C2,C3 -> three positive ints."""
+    return _ints(text, "--channels", "three positive channel counts", "8,32,64", 3)  # type: ignore[return-value]
 
 
 def _widths(text: str) -> tuple[int, ...]:
     """--fusion-hidden W1,W2,... -> positive ints."""
-    try:
-        values = tuple(int(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if not values or min(values) < 1:
-        raise InputError(f"--fusion-hidden {text!r}: give positive layer widths, e.g. 128,128")
-    return values
+    return _ints(text, "--fusion-hidden", "positive layer widths", "128,128")
 
 
 def _schedule(args: argparse.Namespace) -> tuple[float, ...] | None:
