@@ -646,6 +646,23 @@ def test_the_paper_size_ae2_rotation_rows_come_from_the_committed_runs():
     assert evals[0]["pose_error_deg"] == quat["pose_error_deg"]  # the baseline, scored again, bit for bit
 
 
+def test_the_paper_size_ae1_rows_come_from_the_committed_runs():
+    """docs/autoencoders.md, "AE1 with strided stages and the feature weighted, at the paper's size": both rows
+    rebuilt from the committed runs and test metrics; the baseline (the full reproduction's AE1) scored again bit
+    for bit, the new run's weights the ones it scored, both on the same held-out samples."""
+    from grammargrasp.report import ablation_table
+
+    folder = ROOT / "docs" / "data" / "ablation-ae1-full"
+    assert ablation_table(folder, "ae1") in (ROOT / "docs" / "autoencoders.md").read_text()
+    evals = [json.loads((folder / v / "eval.json").read_text()) for v in ("maxpool-50", "strided-fw4")]
+    assert evals[0]["n_samples"] == evals[1]["n_samples"] > 10_000
+    full = json.loads((ROOT / "docs" / "data" / "reproduce-full" / "ae_metrics.json").read_text())["ae1"]
+    assert evals[0]["iou"] == full["iou"]
+    side = json.loads((folder / "strided-fw4" / "ae1.json").read_text())
+    assert (side["training"]["downsample"], side["training"]["feature_weight"]) == ("strided", 4.0)
+    assert side["weights_sha256"] == _sha256(folder / "strided-fw4" / "ae1.safetensors")
+
+
 def test_the_target_rows_screen_comes_from_the_committed_runs():
     """docs/autoencoders.md, "AE3 on every target": the validation rows rebuilt from the committed run folders
     and metrics (the default's row from its own training folder), the held-out figures from the test-split
