@@ -256,6 +256,65 @@ def test_class_weighted_training_ships_its_head_and_evaluate_scores_it(data: dic
     assert "class_head_accuracy" not in evaluate_checkpoint("ae1", plain.checkpoint, data["targets"])
 
 
+def test_class_only_loss_is_the_cross_entropy_alone() -> None:
+    torch.manual_seed(0)
+    model = TargetAE(TargetAEConfig(grid_n=8, channels=(2, 2, 2), hidden=8, latent=4, classes=24))
+    vox = (torch.rand(3, 8, 8, 8) > 0.5).to(torch.uint8)
+    p, e, labels = torch.rand(3, 8), torch.rand(3, 3), torch.tensor([5, -1, 17])
+    total, parts = ae1_loss(model, vox, p, e, labels=labels, class_weight=1.0, reconstruct=False)
+    by_hand = F.cross_entropy(model.class_head(model.encode(vox.float(), p, e)[[0, 2]]), torch.tensor([5, 17]))
+    torch.testing.assert_close(total, by_hand)
+    assert list(parts) == ["class"]
+    with pytest.raises(ValueError, match="without reconstruction"):
+        ae1_loss(model, vox, p, e, reconstruct=False)
+
+
+def test_class_only_training_fits_the_labels_and_leaves_the_decoder_untouched() -> None:
+    # 12 random shapes, 12 labels: asked for the class alone, encoder and head fit every label, and the
+    # decoder, which no term reaches, keeps its initial weights exactly
+    torch.manual_seed(0)
+    vox = (torch.rand(12, 8, 8, 8) > 0.5).to(torch.uint8)
+    p, e, labels = torch.rand(12, 8), torch.rand(12, 3), torch.arange(12) * 2
+    model = TargetAE(TargetAEConfig(grid_n=8, channels=(2, 4, 4), hidden=16, latent=8, classes=24))
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+    for _ in range(300):
+        opt.zero_grad()
+        ae1_loss(model, vox, p, e, labels=labels, class_weight=1.0, reconstruct=False)[0].backward()
+        opt.step()
+    with torch.no_grad():
+        pred = model.class_logits(model.encode(vox.float(), p, e)).argmax(1)
+    assert bool((pred == labels).all())
+    after = model.state_dict()
+    decoder = [k for k in after if k.startswith(("decoder.", "from_latent.", "vector_head."))]
+    assert decoder and all(torch.equal(after[k], before[k]) for k in decoder)
+    assert not torch.equal(after["class_head.weight"], before["class_head.weight"])
+
+
+def test_a_class_only_ae1_is_scored_as_a_classifier_and_refused_by_ae3(data: dict[str, Path],
+                                                                      tmp_path: Path) -> None:
+    from grammargrasp.train import AE3Config, train_ae3
+
+    r = train_ae1(AE1Config(data=str(data["targets"]), out=str(tmp_path / "co"), epochs=1, latent=6,
+                            class_only=True, test_fraction=0.2, **TINY))
+    side = ckpt.read_sidecar(r.checkpoint, "ae1")
+    assert side["training"]["class_only"] is True and side["architecture"]["classes"] == 24
+    assert set(r.metrics) == {"class_head_accuracy", "class_head_accuracy_by_class"}
+    m = evaluate_checkpoint("ae1", r.checkpoint, data["targets"])
+    assert m["class_only"] is True and "iou" not in m and "probe_class_accuracy" in m
+    assert 0.0 <= m["class_head_accuracy"] <= 1.0
+    assert all(0.0 <= a <= 1.0 for a in m["class_head_accuracy_by_class"].values())
+    with pytest.raises(InputError, match="--plot"):
+        evaluate_checkpoint("ae1", r.checkpoint, data["targets"], plot=tmp_path / "x.png")
+    r2 = train_ae2(AE2Config(data=str(data["fingertips"]), out=str(tmp_path / "f"), epochs=1, latent=8, pose_latent=3,
+                             **TINY))
+    with pytest.raises(InputError, match="--class-only is a classifier"):
+        train_ae3(AE3Config(data=str(data["targets"]), fingertips=str(data["fingertips"]), ae1=str(r.checkpoint),
+                            ae2=str(r2.checkpoint), out=str(tmp_path / "c"), epochs=1, batch_size=8, threads=1))
+    with pytest.raises(ValueError, match="class_only"):
+        AE1Config(data="x", class_only=True, feature_weight=1.0)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser()
     train_cmd.register(parser.add_subparsers())
@@ -267,6 +326,8 @@ def _parser() -> argparse.ArgumentParser:
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--norm", "group"], "give them to train ae1 / ae2"),
     (["train", "ae2", "--data", "f.h5", "--feature-weight", "2"], "give it to train ae1"),
     (["train", "ae2", "--data", "f.h5", "--class-weight", "1"], "class head on AE1's z_T"),
+    (["train", "ae2", "--data", "f.h5", "--class-only"], "classifier: give it to train ae1"),
+    (["train", "ae1", "--data", "t.h5", "--class-only", "--class-weight", "1"], "trains the class alone"),
     (["train", "ae1", "--data", "t.h5", "--target-rows", "64"], "give them to train ae3 --grasps"),
     (["train", "ae2", "--data", "f.h5", "--fusion-hidden", "64,64"], "give it to train ae3"),
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--fusion-hidden", "64,x"], "positive layer widths"),

@@ -302,14 +302,23 @@ def _probe(encode, labels: np.ndarray | None, train: np.ndarray, test: np.ndarra
     return {f"{prefix}{k}": v for k, v in r.items()}
 
 
-def _head_accuracy(model, tg, labels: np.ndarray, rows: np.ndarray, batch_size: int) -> dict[str, float]:
-    """Accuracy of AE1's own linear class head (``train ae1 --class-weight``) on the labelled rows."""
+@torch.no_grad()
+def class_head_accuracy(model, tg, labels: np.ndarray, rows: np.ndarray, batch_size: int = 256) -> dict:
+    """Accuracy of AE1's own linear class head (``train ae1 --class-weight`` or ``--class-only``) on the
+    labelled ``rows`` of target arrays ``tg``, over all and by class (the classes present)."""
+    from .features import CLASS_NAMES
+
+    model.eval()
     rows = rows[labels[rows] >= 0]
     if len(rows) == 0:
         return {}
-    pred = torch.cat([model.class_logits(model.encode(tg.voxels[k], tg.physical[k], tg.environment[k])).argmax(1)
-                      for k in (torch.from_numpy(rows[s]) for s in _batches(len(rows), batch_size))])
-    return {"class_head_accuracy": float((pred.numpy() == labels[rows]).mean())}
+    dev = next(model.parameters()).device
+    pred = torch.cat([model.class_logits(model.encode(*(a[k].to(dev) for a in (tg.voxels, tg.physical,
+                                                                               tg.environment)))).argmax(1).cpu()
+                      for k in (torch.from_numpy(rows[s]) for s in _batches(len(rows), batch_size))]).numpy()
+    y = labels[rows]
+    by_class = {CLASS_NAMES[c]: float((pred[y == c] == c).mean()) for c in np.unique(y)}
+    return {"class_head_accuracy": float((pred == y).mean()), "class_head_accuracy_by_class": by_class}
 
 
 @torch.no_grad()
@@ -353,14 +362,20 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
     if kind == "ae1":
         model, _ = load_component(checkpoint, kind, {"target": tg.grid_n})
         r = rows(tg.part_index, "parts")
-        stock, notes["feature_stock"] = sample_stock(extras, r.numpy(), tg.voxels[r], tg.grid_n)
-        out = evaluate_ae1(model, tg.voxels[r], tg.physical[r], tg.environment[r], batch_size, stock)
+        if t.get("class_only"):  # a classifier (train ae1 --class-only): its decoder was never trained
+            if plot:
+                raise InputError(f"{checkpoint}: trained --class-only, it reconstructs nothing to draw; "
+                                 "leave out --plot")
+            out = {"n_samples": len(r), "class_only": True}
+        else:
+            stock, notes["feature_stock"] = sample_stock(extras, r.numpy(), tg.voxels[r], tg.grid_n)
+            out = evaluate_ae1(model, tg.voxels[r], tg.physical[r], tg.environment[r], batch_size, stock)
         if held_out:
             out |= _probe(lambda k: model.encode(tg.voxels[k], tg.physical[k], tg.environment[k]), extras.label,
                           rows(tg.part_index, "parts", "train").numpy(), r.numpy(), t.get("split_seed", 0),
                           batch_size)
         if model.config.classes and extras.label is not None:
-            out |= _head_accuracy(model, tg, extras.label, r.numpy(), batch_size)
+            out |= class_head_accuracy(model, tg, extras.label, r.numpy(), batch_size)
         if plot:
             k = spread(r)
             prob, phys, _ = model.decode(model.encode(tg.voxels[k], tg.physical[k], tg.environment[k]))

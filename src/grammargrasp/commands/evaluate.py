@@ -67,10 +67,17 @@ def run(args: argparse.Namespace) -> int:
                             plot=args.plot, batch_size=args.batch_size)
     n = m.get("n_samples", m.get("n_pairs"))
     print(f"{args.model} on the {args.split} split ({n} {'pairs' if args.model == 'ae3' else 'samples'}):")
+    by_class = m.get("class_head_accuracy_by_class", {})
     for k, v in m.items():
-        if k not in ("split", "n_samples", "n_pairs", "tolerance_rel", "feature_stock"):
+        if k not in ("split", "n_samples", "n_pairs", "tolerance_rel", "feature_stock", "class_only",
+                     "class_head_accuracy_by_class"):
             print(f"  {k:<28} {v:.4g}" if isinstance(v, float) else f"  {k:<28} {v}")
-    print(f"  (continuous elements counted correct within {100 * m['tolerance_rel']:.0f} %)")
+    if by_class:
+        print("  class head accuracy by class: " + ", ".join(f"{c} {a:.2f}" for c, a in by_class.items()))
+    if m.get("class_only"):
+        print("  (trained --class-only: a classifier, so no reconstruction is scored)")
+    else:
+        print(f"  (continuous elements counted correct within {100 * m['tolerance_rel']:.0f} %)")
     if "feature_stock" in m:
         print(f"  (feature IoU: removed material inside the stock; stock: {m['feature_stock']})")
     if args.model != "ae2" and args.split not in ("val", "test"):

@@ -9,7 +9,7 @@ from .argtypes import positive_int
 
 _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_error_deg", "latent_accuracy",
             "head_auc", "masked_fingertip_mse", "masked_fingertip_pose_mse",
-            "target_iou", "fingertip_iou")
+            "target_iou", "fingertip_iou", "class_head_accuracy")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -80,6 +80,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--class-weight", type=float, default=0.0,
                    help="weight of a cross-entropy term of the feature class from z_T by a linear head, "
                         "so that the class is linear in the latent (ae1; default 0, no head)")
+    p.add_argument("--class-only", action="store_true",
+                   help="train AE1's encoder and class head on the class alone, no reconstruction: the "
+                        "supervised ceiling of the linear probe for this encoder and data (ae1; the weights "
+                        "are a classifier, not an autoencoder, so train ae3 refuses them)")
     p.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="constant",
                    help="learning rate over the --epochs: constant (default), cosine (down to 0) or "
                         "onecycle (a rise over 30 %% of the steps, then down); with a schedule --epochs "
@@ -155,12 +159,15 @@ def run(args: argparse.Namespace) -> int:
                          "train ae3 --grasps")
     if args.model != "ae3" and args.fusion_hidden:
         raise InputError("--fusion-hidden sets AE3's MLP: give it to train ae3 (--channels shapes AE1 and AE2)")
+    if args.model != "ae1" and args.class_only:
+        raise InputError("--class-only trains AE1's encoder as a classifier: give it to train ae1")
     if args.model != "ae1" and args.class_weight:
         raise InputError("--class-weight trains a class head on AE1's z_T: give it to train ae1")
     try:
         if args.model == "ae1":
             cfg, fn = AE1Config(data=args.data, feature_weight=args.feature_weight,
-                                      class_weight=args.class_weight, **voxel, **common), train_ae1
+                                      class_weight=args.class_weight, class_only=args.class_only, **voxel,
+                                      **common), train_ae1
         elif args.model == "ae2":
             cfg, fn = AE2Config(data=args.data, rotation=args.rotation, **voxel, **common), train_ae2
         else:

@@ -47,14 +47,22 @@ def pose_loss(raw: torch.Tensor, pose_n: torch.Tensor, rotation: str = "quat") -
 def ae1_loss(model: TargetAE, voxels: torch.Tensor, physical: torch.Tensor, environment: torch.Tensor, *,
              vector_weight: float = 1.0, pos_weight: float = 1.0,
              removed: torch.Tensor | None = None, feature_weight: float = 0.0,
-             labels: torch.Tensor | None = None, class_weight: float = 0.0) -> tuple[torch.Tensor, Parts]:
+             labels: torch.Tensor | None = None, class_weight: float = 0.0,
+             reconstruct: bool = True) -> tuple[torch.Tensor, Parts]:
     """L = BCE(X, X^) + vector_weight * MSE(v, v^) on the standardised [physical, environment] vector.
     With ``removed`` (B, n, n, n) 0/1, the cells of each sample's removed material (stock minus part), and
     ``feature_weight`` w > 0, those cells' BCE terms weigh 1 + w (the feature-weighted reconstruction).
     With ``labels`` (B,) int64 feature classes (-1: unknown, left out) and ``class_weight`` c > 0, plus
-    c * cross-entropy of the model's linear class head on z_T."""
+    c * cross-entropy of the model's linear class head on z_T. With ``reconstruct`` False the loss is that
+    cross-entropy alone (``class_weight`` must be > 0): the supervised class ceiling, no decoder run."""
     voxels = voxels.to(torch.float32)  # (B, n, n, n), converted once for encoder and loss
     z = model.encode(voxels, physical, environment)  # (B, m_T)
+    if not reconstruct:
+        if labels is None or not class_weight > 0:
+            raise ValueError("ae1_loss without reconstruction needs labels and class_weight > 0")
+        known = labels >= 0
+        l_cls = F.cross_entropy(model.class_logits(z[known]), labels[known]) if bool(known.any()) else z.sum() * 0
+        return class_weight * l_cls, {"class": l_cls}
     logits, v_hat = model.decode_parts(z)
     weight = None if removed is None or feature_weight == 0 else 1.0 + feature_weight * removed.to(torch.float32)
     l_vox = voxel_loss(logits, voxels, pos_weight, weight)

@@ -87,6 +87,11 @@ class AE1Config(TrainConfig):
     """Weight of a cross-entropy term of the feature class, predicted from z_T by a linear head, so that
     the class is linear in the latent (the linear probe of ``evaluate ae1``). 0: no head (the paper's
     loss). Needs the labels a generated dataset stores; samples without one (label -1) are left out."""
+    class_only: bool = False
+    """Train the encoder and the linear class head on the class cross-entropy alone, with no
+    reconstruction: the supervised ceiling of the linear probe for this encoder and data (how much of the
+    class a z_T of this architecture can hold linearly when asked for nothing else). The weights are a
+    classifier, not an autoencoder: ``evaluate ae1`` scores only the class, and ``train ae3`` refuses them."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -95,6 +100,9 @@ class AE1Config(TrainConfig):
             raise ValueError(f"feature_weight (--feature-weight) must be >= 0, got {self.feature_weight}")
         if not self.class_weight >= 0:
             raise ValueError(f"class_weight (--class-weight) must be >= 0, got {self.class_weight}")
+        if self.class_only and (self.feature_weight or self.class_weight):
+            raise ValueError("class_only (--class-only) trains the class alone: it takes no feature_weight "
+                             "(--feature-weight) or class_weight (--class-weight)")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -50,7 +50,7 @@ from ..registry import SPLITS
 from ..targets import PHYS_COM
 from .config import AE3Config
 from .data import FingertipArrays, TargetArrays, split_by_group
-from .jobs import target_range
+from .jobs import refuse_classifier, target_range
 from .loop import Job
 from .mask import draw_masks, fingertip_mask
 
@@ -249,6 +249,7 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
               g_init: torch.Generator) -> Job:
     """The grasp-aware AE3 job for :func:`..train.loop.fit` (module docstring)."""
     ae1, side1 = ckpt.load_component(cfg.ae1, "ae1", {"target": targets.grid_n})
+    refuse_classifier(side1, cfg.ae1)
     ae2, side2 = ckpt.load_component(cfg.ae2, "ae2", {"fingertip": tips.grid_n})
     ae1.requires_grad_(False)
     ae2.requires_grad_(False)

@@ -12,7 +12,7 @@ import torch
 
 from .. import checkpoint as ckpt
 from ..errors import InputError
-from ..metrics import evaluate_ae1, evaluate_ae2, evaluate_ae3
+from ..metrics import class_head_accuracy, evaluate_ae1, evaluate_ae2, evaluate_ae3
 from ..models import (
     FingertipAEConfig,
     FusionAEConfig,
@@ -83,6 +83,14 @@ def removed_material(data: TargetArrays, chunk: int = 4096) -> torch.Tensor:
     return out
 
 
+def refuse_classifier(side: dict, path: str) -> None:
+    """A clear error when AE1's sidecar ``side`` says it was trained ``--class-only``: a classifier, whose
+    decoder was never trained, cannot be AE3's target autoencoder."""
+    if side.get("training", {}).get("class_only"):
+        raise InputError(f"{path}: an AE1 trained with --class-only is a classifier, not an autoencoder "
+                         "(its decoder was never trained); give train ae3 an AE1 trained to reconstruct")
+
+
 def class_labels(data: TargetArrays) -> torch.Tensor:
     """(S,) int64 feature class of each sample (-1: unknown, an imported mesh); a clear error when the
     dataset stores no labels, or none is known."""
@@ -100,7 +108,7 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
 
     sp = _splits(data.part_index, cfg, "parts")
     tr, va = sp["train"], sp["val"]
-    labels = class_labels(data) if cfg.class_weight > 0 else None
+    labels = class_labels(data) if cfg.class_weight > 0 or cfg.class_only else None
     model = fresh_model(TargetAEConfig(grid_n=data.grid_n, latent=cfg.latent or 32, channels=cfg.channels,
                                        hidden=cfg.hidden, norm=cfg.norm, block=cfg.block,
                                        downsample=cfg.downsample,
@@ -116,13 +124,19 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
         r = None if removed is None else removed[rows].to(dev, non_blocking=True)
         y = None if labels is None else labels[rows].to(dev, non_blocking=True)
         return ae1_loss(model, v, p, e, vector_weight=cfg.vector_weight, pos_weight=pw, removed=r,
-                        feature_weight=cfg.feature_weight, labels=y, class_weight=cfg.class_weight)
+                        feature_weight=cfg.feature_weight, labels=y,
+                        class_weight=1.0 if cfg.class_only else cfg.class_weight, reconstruct=not cfg.class_only)
+
+    def metrics(m: torch.nn.Module) -> dict:
+        if cfg.class_only:  # a classifier: its reconstruction was never trained, so only the class is scored
+            return class_head_accuracy(m, data, labels.numpy(), va.numpy())
+        return evaluate_ae1(m, data.voxels[va], data.physical[va], data.environment[va])
 
     return Job("ae1", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
                 {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist()},
                  "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()},
                  "training_range": target_range(data, tr)},
-                lambda m: evaluate_ae1(m, data.voxels[va], data.physical[va], data.environment[va]))
+                metrics)
 
 
 def _ae2_job(cfg: AE2Config, data: FingertipArrays, dev: torch.device, g_init: torch.Generator) -> Job:
@@ -161,6 +175,7 @@ def _ae3_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: 
         if (t.get("split_seed"), t.get("val_fraction"), t.get("test_fraction")) != (
                 cfg.split_seed, cfg.val_fraction, cfg.test_fraction):
             log.warning("%s was trained with another split; AE3's held-out pairs may be seen by it", side["kind"])
+    refuse_classifier(side1, cfg.ae1)
     ae1.to(dev).requires_grad_(False)
     ae2.to(dev).requires_grad_(False)
     st, sg = _splits(targets.part_index, cfg, "parts"), _splits(tips.design_index, cfg, "designs")
