@@ -683,6 +683,34 @@ def test_the_target_rows_screen_comes_from_the_committed_runs():
     assert f"target IoU **{test['target_iou']:.3f}** against the default's {default['target_iou']:.3f}" in doc
     assert f"The head's AUC\n  is {head['head_auc']:.3f}" in doc
     assert f"within {head['ae3_pose_mm']:.2f} mm and {head['ae3_pose_deg']:.1f} deg" in doc
+    wide = folder / "test-latent-48-rows-256"
+    test, head = (json.loads((wide / f).read_text()) for f in ("ae3_test.json", "head_test.json"))
+    assert f"target IoU **{test['target_iou']:.3f}** against the default's {default['target_iou']:.3f}" in doc
+    assert f"latent accuracy {test['latent_accuracy']:.3f} ({default['latent_accuracy']:.3f})" in doc
+    assert f"The head's AUC is\n  {head['head_auc']:.3f}" in doc
+    assert f"within\n  {head['ae3_pose_mm']:.2f} mm and {head['ae3_pose_deg']:.1f} deg" in doc
+    assert test["target_iou"] > json.loads((folder / "test-rows-256" / "ae3_test.json").read_text())["target_iou"]
+
+
+def test_the_class_ceiling_comes_from_the_committed_runs():
+    """docs/autoencoders.md, "the supervised ceiling": the table rebuilt from the class-only runs, the figures the
+    text quotes are theirs, and the ceiling on the paper-size split stays far below the probe goal of 0.90."""
+    from grammargrasp.report import ablation_table
+
+    folder = ROOT / "docs" / "data" / "class-ceiling"
+    doc = (ROOT / "docs" / "autoencoders.md").read_text()
+    assert ablation_table(folder, "classes") in doc
+    ev = {v: json.loads((folder / v / "eval.json").read_text()) for v in ("paper-size", "targets24k", "fn100-4k")}
+    for v in ev.values():
+        assert v["class_only"] is True and "iou" not in v
+    paper = ev["paper-size"]
+    assert f"names it for {100 * paper['class_head_accuracy']:.1f} % of the held-out samples" in doc
+    assert f"The probe of its z_T scores the same, {100 * paper['probe_class_accuracy']:.1f} %" in doc
+    assert f"reach {100 * ev['fn100-4k']['class_head_accuracy']:.1f} % at 4,000 parts" in doc
+    assert max(paper["class_head_accuracy"], paper["probe_class_accuracy"]) < 0.5  # far below the goal, 0.90
+    by_class = paper["class_head_accuracy_by_class"]
+    for name in ("through_hole", "chamfer", "circular_end_pocket", "rectangular_pocket"):
+        assert f"{name} {by_class[name]:.2f}" in doc, name
 
 
 def _sha256(path) -> str:
@@ -787,6 +815,22 @@ def test_the_target_rows_agent_screen_comes_from_the_committed_records():
     for line in sweep_rows + rows:
         assert line in doc, line
     assert json.loads((vt / "sweep-T" / "settings.json").read_text())["split"] == "val"
+
+
+def test_the_wider_z_c_agent_screen_comes_from_the_committed_records():
+    """docs/grasp-aware.md, "A wider z_C": the validation sweep and both adapt sets of `--target-rows 256
+    --latent 48` against the committed `tuned-pose-6d` ones, and its weights are the 48-wide z_C they ran."""
+    v6, vt = ROOT / "docs" / "data" / "val-6d", ROOT / "docs" / "data" / "val-target-rows"
+    sweep_rows, rows = screen_rows({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
+                                    "`--target-rows 256 --latent 48`": (vt / "sweep-TL48", vt / "adapt-TL48")},
+                                   "tuned-pose-6d")
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for line in sweep_rows + rows:
+        assert line in doc, line
+    assert json.loads((vt / "sweep-TL48" / "settings.json").read_text())["split"] == "val"
+    side = json.loads((vt / "latent-48-rows-256" / "ae3.json").read_text())
+    assert side["architecture"]["ae3"]["latent"] == 48 and side["training"]["target_rows"] == 256
+    assert side["weights_sha256"] == _sha256(vt / "latent-48-rows-256" / "ae3.safetensors")
 
 
 def test_the_6d_held_out_tables_come_from_the_committed_records():

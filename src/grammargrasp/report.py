@@ -117,11 +117,22 @@ def _ae3_cells(ev: dict) -> str:
             f"| {ev['sidecar_pose_error_mm']:.2f} mm, {ev['sidecar_pose_error_deg']:.1f} deg")
 
 
+def _class_cells(ev: dict) -> str:
+    """A classifier of ``train ae1 --class-only``: its head's accuracy on the validation split (the sidecar's,
+    ``sidecar_*``) and on the test split, the linear probe of its z_T (test, then its own training latents)
+    and what a constant guess scores."""
+    return (f"{ev['sidecar_class_head_accuracy']:.3f} | {ev['class_head_accuracy']:.3f} "
+            f"| {ev['probe_class_accuracy']:.3f} ({ev['probe_train_accuracy']:.3f}) "
+            f"| {ev['probe_constant_accuracy']:.3f}")
+
+
 ABLATION_COLUMNS = {
     "ae1": (("test IoU", "above box fill", "feature IoU", "probe accuracy", "mass error", "COM error"), _ae1_cells),
     "ae2": (("test IoU", "position error (median)", "rotation error (median)"), _ae2_cells),
     "ae3": (("target IoU", "feature IoU", "mass / COM error", "latent accuracy", "fingertip IoU",
              "pose error, random poses", "head AUC", "pose error, successful grasps"), _ae3_cells),
+    "classes": (("head accuracy, validation", "head accuracy, test", "probe accuracy, test (train)",
+                 "constant guess"), _class_cells),
 }
 """The held-out columns of :func:`ablation_table` for each model kind, and how a row's eval.json fills them."""
 
@@ -132,7 +143,8 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
     ``folder/manifest.json`` lists the variants in order (``{"variants": [{"name", "flags"}, ...],
     "data", "epochs"}``); each variant's folder holds what its two commands wrote: ``log.csv`` of
     `train KIND` (its ``seconds`` column gives the training time), ``train.json`` (its ``--json``) and
-    ``eval.json`` (`evaluate KIND --split SPLIT --json`); ``kind`` picks the columns (:data:`ABLATION_COLUMNS`).
+    ``eval.json`` (`evaluate KIND --split SPLIT --json`); ``kind`` picks the columns (:data:`ABLATION_COLUMNS`);
+    "classes" reads classifiers of `train ae1 --class-only`.
     A variant whose training run lives elsewhere names that run folder (``"run"``, relative to ``folder``);
     without ``train.json`` the best epoch is the run's checkpoint sidecar's and the epochs run are
     ``log.csv``'s rows. A variant with no flags reads "(the paper's)" unless it gives ``"flags_label"``."""
@@ -142,14 +154,15 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
     root = Path(folder)
     manifest = json.loads((root / "manifest.json").read_text())
     names, cells = ABLATION_COLUMNS[kind]
+    model = "ae1" if kind == "classes" else kind  # what `train` wrote: a class-only AE1 for "classes"
     rows = ["| variant | flags | best epoch / run | training, min | " + " | ".join(names) + " |",
             "| --- | --- | --- | --- | " + " | ".join("---" for _ in names) + " |"]
     for v in manifest["variants"]:
         d = root / v["name"]
         run = root / v["run"] if "run" in v else d
         ev = json.loads((d / "eval.json").read_text())
-        if kind == "ae3":  # the grasp figures the training scored on its validation candidates
-            ev |= {f"sidecar_{k}": v for k, v in json.loads((run / "ae3.json").read_text())["metrics"].items()}
+        if kind in ("ae3", "classes"):  # ae3: the grasp figures the training scored on its validation candidates
+            ev |= {f"sidecar_{k}": v for k, v in json.loads((run / f"{model}.json").read_text())["metrics"].items()}
         with open(run / "log.csv", newline="") as f:
             log_rows = list(csv.DictReader(f))
         minutes = sum(float(r["seconds"]) for r in log_rows) / 60
@@ -157,7 +170,7 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
             train = json.loads((d / "train.json").read_text())
             best, ran = train["best_epoch"], train["epochs_run"]
         else:
-            best, ran = json.loads((run / f"{kind}.json").read_text())["epoch"], len(log_rows)
+            best, ran = json.loads((run / f"{model}.json").read_text())["epoch"], len(log_rows)
         flags = f"`{v['flags']}`" if v["flags"] else v.get("flags_label", "(the paper's)")
         rows.append(f"| {v['name']} | {flags} | {best} / {ran} | {minutes:.1f} | {cells(ev)} |")
     return "\n".join(rows)
