@@ -700,13 +700,17 @@ def test_the_class_ceiling_comes_from_the_committed_runs():
     folder = ROOT / "docs" / "data" / "class-ceiling"
     doc = (ROOT / "docs" / "autoencoders.md").read_text()
     assert ablation_table(folder, "classes") in doc
-    ev = {v: json.loads((folder / v / "eval.json").read_text()) for v in ("paper-size", "targets24k", "fn100-4k")}
+    ev = {v: json.loads((folder / v / "eval.json").read_text())
+          for v in ("paper-size", "targets24k", "fn100-4k", "fn100-12k")}
     for v in ev.values():
         assert v["class_only"] is True and "iou" not in v
     paper = ev["paper-size"]
     assert f"names it for {100 * paper['class_head_accuracy']:.1f} % of the held-out samples" in doc
     assert f"The probe of its z_T scores the same, {100 * paper['probe_class_accuracy']:.1f} %" in doc
     assert f"reach {100 * ev['fn100-4k']['class_head_accuracy']:.1f} % at 4,000 parts" in doc
+    big = ev["fn100-12k"]
+    assert (f"**{100 * big['class_head_accuracy']:.1f} %** at 12,000 parts "
+            f"(probe {100 * big['probe_class_accuracy']:.1f} %") in doc
     assert max(paper["class_head_accuracy"], paper["probe_class_accuracy"]) < 0.5  # far below the goal, 0.90
     by_class = paper["class_head_accuracy_by_class"]
     for name in ("through_hole", "chamfer", "circular_end_pocket", "rectangular_pocket"):
