@@ -823,15 +823,18 @@ def test_the_target_rows_agent_screen_comes_from_the_committed_records():
 
 def test_the_wider_z_c_agent_screen_comes_from_the_committed_records():
     """docs/grasp-aware.md, "A wider z_C": the validation sweep and both adapt sets of `--target-rows 256
-    --latent 48` against the committed `tuned-pose-6d` ones, and its weights are the 48-wide z_C they ran."""
+    --latent 48` and `--latent 64` against the committed `tuned-pose-6d` ones, and the committed weights are
+    the 48-wide z_C they ran."""
     v6, vt = ROOT / "docs" / "data" / "val-6d", ROOT / "docs" / "data" / "val-target-rows"
     sweep_rows, rows = screen_rows({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
-                                    "`--target-rows 256 --latent 48`": (vt / "sweep-TL48", vt / "adapt-TL48")},
+                                    "`--target-rows 256 --latent 48`": (vt / "sweep-TL48", vt / "adapt-TL48"),
+                                    "`--target-rows 256 --latent 64`": (vt / "sweep-TL64", vt / "adapt-TL64")},
                                    "tuned-pose-6d")
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     for line in sweep_rows + rows:
         assert line in doc, line
-    assert json.loads((vt / "sweep-TL48" / "settings.json").read_text())["split"] == "val"
+    for sweep in ("sweep-TL48", "sweep-TL64"):
+        assert json.loads((vt / sweep / "settings.json").read_text())["split"] == "val"
     side = json.loads((vt / "latent-48-rows-256" / "ae3.json").read_text())
     assert side["architecture"]["ae3"]["latent"] == 48 and side["training"]["target_rows"] == 256
     assert side["weights_sha256"] == _sha256(vt / "latent-48-rows-256" / "ae3.safetensors")
