@@ -743,6 +743,28 @@ def test_the_equal_episodes_design_comparison_comes_from_the_committed_records(t
     assert sum(r["design"]["objective"] > base[r["sample"]]["design"]["objective"] for r in records) == 8
 
 
+def test_the_equal_episodes_families_start_comparison_comes_from_the_committed_records(tmp_path):
+    """docs/design.md, "At equal episodes, starting from the families": 320 candidates set out from the best of the
+    starts rebuild compare.md and the doc's row; the families and random designs are those of the proposal's run,
+    and the design beats the best family on fewer parts than from the proposal alone (3 against 4 of 8)."""
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data" / "design-compare-val-equal-families"
+    records = read_records(data / "records.jsonl")
+    assert len(records) == 8 and all(r["settings"]["design"]["starts"] == "families" for r in records)
+    assert {r["design"]["candidates"] for r in records} == {320}
+    report(records, tmp_path)
+    md = (tmp_path / "compare.md").read_text()
+    assert md == (data / "compare.md").read_text()
+    assert md.splitlines()[2] in (ROOT / "docs" / "design.md").read_text()
+    base = {r["sample"]: r for r in read_records(ROOT / "docs" / "data" / "design-compare-val-equal" / "records.jsonl")}
+    assert all(r["families"] == base[r["sample"]]["families"] for r in records)
+
+    def wins(rs):
+        return sum(r["design"]["objective"] > r["families"][r["best_family"]]["objective"] for r in rs)
+    assert (wins(records), wins(base.values())) == (3, 4)
+
+
 def test_the_test_split_comparison_at_equal_episodes_comes_from_the_committed_records(tmp_path):
     """docs/design.md, "The test-split comparison at equal episodes": the 24 parts with the design at 320
     candidates rebuild compare.md and the doc's row; the design beats the best family on 12 of them, and
