@@ -712,6 +712,13 @@ def test_the_class_ceiling_comes_from_the_committed_runs():
     assert (f"**{100 * big['class_head_accuracy']:.1f} %** at 12,000 parts "
             f"(probe {100 * big['probe_class_accuracy']:.1f} %") in doc
     assert max(paper["class_head_accuracy"], paper["probe_class_accuracy"]) < 0.5  # far below the goal, 0.90
+    fn = ROOT / "docs" / "data" / "ablation-ae1-fn100"
+    assert ablation_table(fn, "ae1") in doc
+    plain, cls = (json.loads((fn / v / "eval.json").read_text()) for v in ("strided-fw4", "strided-fw4-cls1"))
+    assert (f"**The class term brings the probe to {cls['probe_class_accuracy']:.3f}, the ceiling's "
+            f"{ev['fn100-4k']['probe_class_accuracy']:.3f} on the same data**, against "
+            f"{plain['probe_class_accuracy']:.3f}") in doc
+    assert cls["probe_class_accuracy"] > plain["probe_class_accuracy"] + 0.1
     by_class = paper["class_head_accuracy_by_class"]
     for name in ("through_hole", "chamfer", "circular_end_pocket", "rectangular_pocket"):
         assert f"{name} {by_class[name]:.2f}" in doc, name
