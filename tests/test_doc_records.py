@@ -658,9 +658,13 @@ def test_the_paper_size_ae1_rows_come_from_the_committed_runs():
     assert evals[0]["n_samples"] == evals[1]["n_samples"] > 10_000
     full = json.loads((ROOT / "docs" / "data" / "reproduce-full" / "ae_metrics.json").read_text())["ae1"]
     assert evals[0]["iou"] == full["iou"]
-    side = json.loads((folder / "strided-fw4" / "ae1.json").read_text())
-    assert (side["training"]["downsample"], side["training"]["feature_weight"]) == ("strided", 4.0)
-    assert side["weights_sha256"] == _sha256(folder / "strided-fw4" / "ae1.safetensors")
+    for run in ("strided-fw4", "strided-fw4-50"):
+        side = json.loads((folder / run / "ae1.json").read_text())
+        assert (side["training"]["downsample"], side["training"]["feature_weight"]) == ("strided", 4.0)
+        assert side["weights_sha256"] == _sha256(folder / run / "ae1.safetensors")
+    # the 50-epoch run continues the 25-epoch one: the same first 25 rows of its log
+    short, long = ((folder / run / "log.csv").read_text().splitlines() for run in ("strided-fw4", "strided-fw4-50"))
+    assert len(short) == 26 and long[:26] == short and len(long) == 51
 
 
 def test_the_target_rows_screen_comes_from_the_committed_runs():
