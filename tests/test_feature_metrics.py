@@ -16,7 +16,7 @@ from grammargrasp import training_range as tr
 from grammargrasp.feature_metrics import bbox_fill, feature_iou, linear_probe, stock_voxels
 from grammargrasp.metrics import STOCK_BBOX, STOCK_EXACT, evaluate_checkpoint, sample_stock
 from grammargrasp.rotations import quat_to_matrix
-from grammargrasp.targets import CUBE_ROTATIONS, TargetConfig, generate_targets
+from grammargrasp.targets import CUBE_ROTATIONS, TargetConfig, generate_targets, sample_augmentation, sample_part
 from grammargrasp.train import load_targets, split_by_group
 from grammargrasp.train.data import load_target_extras
 from grammargrasp.weights import DEFAULT
@@ -222,6 +222,33 @@ def test_cube_rotations_keep_a_100_mm_stock_axis_aligned(tmp_path: Path) -> None
     assert not (ta.voxels.bool() & ~stock).any() and stock.flatten(1).sum(1).min() >= 12**3
     with pytest.raises(Exception, match="rotation must be"):
         TargetConfig(parts=1, samples=1, rotation="tilted")
+
+
+def test_fit_rotations_span_every_part_size_that_fits_the_grid(tmp_path: Path) -> None:
+    cfg = TargetConfig(parts=48, samples=48, edge_range=(0.04, 0.11), rotation="fit")
+    rng = np.random.default_rng(5)
+    axis_aligned = {tuple(q.round(9)) for q in CUBE_ROTATIONS}
+    seen = {"small any pose": 0, "small aligned": 0, "large aligned": 0}
+    for k in range(96):
+        spec = sample_part(rng, k % 24, cfg)
+        mesh = spec.mesh()
+        aug = sample_augmentation(rng, mesh.vertices, spec.edge, cfg)
+        assert np.all(np.abs(mesh.transformed(aug.matrix).vertices) <= cfg.extent / 2 + 1e-12)
+        assert np.all(np.abs(aug.translation) <= cfg.max_shift) and spec.edge * aug.scale <= 0.11
+        aligned = tuple(aug.rotation.round(9)) in axis_aligned
+        if spec.edge * aug.scale * np.sqrt(3) < cfg.extent:  # fits in any rotation: the first draw is kept
+            seen["small aligned" if aligned else "small any pose"] += 1
+        elif spec.edge * aug.scale > 0.1 and aligned:
+            seen["large aligned"] += 1
+    assert seen["small aligned"] == 0 and seen["small any pose"] > 20 and seen["large aligned"] > 3, seen
+    a = generate_targets(tmp_path / "a.h5", cfg, seed=2, progress=False)
+    b = generate_targets(tmp_path / "b.h5", cfg, seed=2, progress=False)
+    ta, tb = load_targets(a), load_targets(b)
+    assert torch.equal(ta.voxels, tb.voxels) and torch.equal(ta.physical, tb.physical)
+    too_wide = 0.065 * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)  # 130 mm
+    with pytest.raises(Exception, match="no augmentation keeps"):
+        sample_augmentation(rng, too_wide, 0.1, TargetConfig(parts=1, samples=1, edge_range=(0.04, 0.11),
+                                                             scale_range=(1.0, 1.0), rotation="fit"))
 
 
 @pytest.mark.parametrize("argv, weights, heavy", [

@@ -63,9 +63,11 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     return canonical(q / np.linalg.norm(q))
 
 
-ROTATIONS = ("uniform", "cube")
+ROTATIONS = ("uniform", "cube", "fit")
 """Augmentation rotation modes of :class:`TargetConfig`."""
 CUBE_ROTATIONS = _cube_rotations()
+FIT_UNIFORM_TRIES = 20
+"""``rotation="fit"``: uniform rotations tried before the draw falls back to the 24 cube rotations."""
 
 
 @dataclass(frozen=True)
@@ -100,7 +102,10 @@ class TargetConfig:
     rotation: str = "uniform"
     """Augmentation rotation: "uniform" (any rotation, the shipped weights' data) or "cube" (one of the 24
     rotations that map the stock cube onto itself: the stock stays axis-aligned, so every stock edge below
-    the grid extent fits, e.g. FeatureNet's 100 mm parts with ``edge_range=(0.1, 0.1)``)."""
+    the grid extent fits, e.g. FeatureNet's 100 mm parts with ``edge_range=(0.1, 0.1)``) or "fit" (a uniform
+    rotation wherever the part fits the grid in one; a part that fits in none of ``FIT_UNIFORM_TRIES`` uniform
+    draws gets a cube rotation, so one dataset spans every stock edge below the extent, e.g.
+    ``edge_range=(0.04, 0.11)``: small parts in any pose, large ones axis-aligned)."""
     supersample: int = 0
     """Sub-samples per axis for an occupancy fraction per cell (0: none)."""
     classes: tuple[str, ...] = tuple(CLASS_NAMES)
@@ -213,6 +218,8 @@ def sample_augmentation(rng: np.random.Generator, vertices: np.ndarray, edge: fl
                         config: TargetConfig, max_tries: int = 1000) -> Augmentation:
     """Draw rotation, scale and shift; redraw any draw that would leave the grid."""
     half = config.extent / 2
+    if config.rotation == "fit":
+        return _fit_augmentation(rng, vertices, edge, config, max_tries)
     for _ in range(max_tries):
         q = random_quaternion(rng) if config.rotation == "uniform" else CUBE_ROTATIONS[rng.integers(24)]
         s = float(rng.uniform(*config.scale_range))
@@ -222,6 +229,26 @@ def sample_augmentation(rng: np.random.Generator, vertices: np.ndarray, edge: fl
         v = s * vertices @ quat_to_matrix(q).T + t
         if np.all(np.abs(v) <= half):
             return Augmentation(q, s, t)
+    raise InputError(f"no augmentation keeps a {edge * 1000:.0f} mm part inside the {config.extent * 1000:.0f} "
+                     "mm grid: enlarge the grid extent or shrink the edge/scale ranges")
+
+
+def _fit_augmentation(rng: np.random.Generator, vertices: np.ndarray, edge: float, config: TargetConfig,
+                      max_tries: int) -> Augmentation:
+    """``rotation="fit"``: a uniform rotation and scale, redrawn while the scaled, rotated part is wider than the
+    grid, falling back to cube rotations after ``FIT_UNIFORM_TRIES``; the shift is then drawn uniformly from the
+    shifts (up to ``max_shift`` per axis) that keep every vertex inside, so no draw is lost on the shift."""
+    half = config.extent / 2
+    for i in range(max_tries):
+        q = random_quaternion(rng) if i < FIT_UNIFORM_TRIES else CUBE_ROTATIONS[rng.integers(24)]
+        s = float(rng.uniform(*config.scale_range))
+        if edge * s > config.edge_range[1]:
+            continue
+        v = s * vertices @ quat_to_matrix(q).T
+        lo = np.maximum(-half - v.min(axis=0), -config.max_shift)
+        hi = np.minimum(half - v.max(axis=0), config.max_shift)
+        if np.all(lo <= hi):
+            return Augmentation(q, s, rng.uniform(lo, hi))
     raise InputError(f"no augmentation keeps a {edge * 1000:.0f} mm part inside the {config.extent * 1000:.0f} "
                      "mm grid: enlarge the grid extent or shrink the edge/scale ranges")
 

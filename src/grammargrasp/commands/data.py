@@ -39,8 +39,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stock edge range in metres (default 0.04,0.075: what the hand can open around)")
     t.add_argument("--scale-range", default=None, metavar="MIN,MAX", help="augmentation scale (default 0.85,1.15)")
     t.add_argument("--rotation", choices=ROTATIONS, default="uniform",
-                   help="augmentation rotation: uniform (default) or cube (the stock stays axis-aligned, so every "
-                   "edge below the grid extent fits, e.g. --edge-range 0.1,0.1 for FeatureNet's 100 mm parts)")
+                   help="augmentation rotation: uniform (default), cube (the stock stays axis-aligned, so every "
+                   "edge below the grid extent fits, e.g. --edge-range 0.1,0.1 for FeatureNet's 100 mm parts) or fit "
+                   "(uniform where the part fits the grid in some rotation, axis-aligned where it does not: with "
+                   "--edge-range 0.04,0.11 one set spans every part size that fits the grid)")
     t.add_argument("--classes", default=None, help="comma-separated feature classes (default: all 24)")
     t.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     t.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
