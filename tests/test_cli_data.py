@@ -1,5 +1,7 @@
 """The data and show commands as a user runs them: help, outputs, and one-line errors (exit 2)."""
 
+import json
+
 import h5py
 import numpy as np
 import pytest
@@ -31,7 +33,10 @@ def test_data_targets_then_show(tmp_path):
     assert proc.returncode == 0, proc.stderr
     with h5py.File(tmp_path / "t.h5") as f:
         assert f["samples/voxels"].shape == (48, 16, 16, 16)
-    assert '"samples_per_s"' in (tmp_path / "s.json").read_text()
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["samples_per_s"] > 0 and summary["poses"]["axis_aligned"] == 0.0  # uniform: never aligned
+    assert 34 <= summary["poses"]["size_mm"][0] <= summary["poses"]["size_mm"][1] <= 75
+    assert sum(b["samples"] for b in summary["poses"]["bands"]) == 48 and "axis-aligned samples: 0.0 %" in proc.stdout
     proc = run_cli("show", "t.h5", "--index", "0,5", "--out", "s.png", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"

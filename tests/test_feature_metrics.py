@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 import torch
@@ -16,7 +17,14 @@ from grammargrasp import training_range as tr
 from grammargrasp.feature_metrics import bbox_fill, feature_iou, linear_probe, stock_voxels
 from grammargrasp.metrics import STOCK_BBOX, STOCK_EXACT, evaluate_checkpoint, sample_stock
 from grammargrasp.rotations import quat_to_matrix
-from grammargrasp.targets import CUBE_ROTATIONS, TargetConfig, generate_targets, sample_augmentation, sample_part
+from grammargrasp.targets import (
+    CUBE_ROTATIONS,
+    TargetConfig,
+    generate_targets,
+    poses_by_size,
+    sample_augmentation,
+    sample_part,
+)
 from grammargrasp.train import load_targets, split_by_group
 from grammargrasp.train.data import load_target_extras
 from grammargrasp.weights import DEFAULT
@@ -245,6 +253,12 @@ def test_fit_rotations_span_every_part_size_that_fits_the_grid(tmp_path: Path) -
     b = generate_targets(tmp_path / "b.h5", cfg, seed=2, progress=False)
     ta, tb = load_targets(a), load_targets(b)
     assert torch.equal(ta.voxels, tb.voxels) and torch.equal(ta.physical, tb.physical)
+    with h5py.File(a, "r") as f:  # what `data targets` reports of the set: nothing below 69 mm is aligned
+        poses = poses_by_size(f["parts/stock_edge"][:][f["samples/part_index"][:]] * f["samples/scale"][:],
+                              f["samples/rotation"][:])
+    assert sum(b["samples"] for b in poses["bands"]) == 48 and 0 < poses["axis_aligned"] < 1
+    assert all(b["axis_aligned"] == 0 for b in poses["bands"] if b["size_mm"][1] <= 60)
+    assert poses["bands"][-1]["axis_aligned"] > 0.5 and poses["size_mm"][1] <= 110
     too_wide = 0.065 * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)  # 130 mm
     with pytest.raises(Exception, match="no augmentation keeps"):
         sample_augmentation(rng, too_wide, 0.1, TargetConfig(parts=1, samples=1, edge_range=(0.04, 0.11),

@@ -253,6 +253,27 @@ def _fit_augmentation(rng: np.random.Generator, vertices: np.ndarray, edge: floa
                      "mm grid: enlarge the grid extent or shrink the edge/scale ranges")
 
 
+def poses_by_size(sizes: np.ndarray, rotations: np.ndarray, band_mm: float = 10.0) -> dict:
+    """What a target set holds, size by size: the samples' size range and, per ``band_mm`` band of size
+    (stock edge x scale), how many samples there are and the fraction whose rotation is one of the 24 cube
+    rotations (axis-aligned). ``sizes`` (S,) m, ``rotations`` (S, 4) unit quaternions (w >= 0)."""
+    sizes = np.asarray(sizes, dtype=np.float64)
+    q = np.asarray(rotations, dtype=np.float64)
+    aligned = (np.abs(q[:, None, :] @ CUBE_ROTATIONS.T[None]).max(axis=(1, 2)) > 1 - 1e-9)  # |<q, c>| = 1
+    mm = sizes * 1e3
+    known = np.isfinite(mm)
+    if not known.any():  # no stored stock (an imported set): the poses alone
+        return {"size_mm": None, "axis_aligned": float(aligned.mean()), "bands": []}
+    bands = []
+    for lo in np.arange(np.floor(mm[known].min() / band_mm) * band_mm, mm[known].max() + band_mm, band_mm):
+        inside = (mm >= lo) & (mm < lo + band_mm)
+        if inside.any():
+            bands.append({"size_mm": [float(lo), float(lo + band_mm)], "samples": int(inside.sum()),
+                          "axis_aligned": float(aligned[inside].mean())})
+    return {"size_mm": [float(mm[known].min()), float(mm[known].max())], "axis_aligned": float(aligned.mean()),
+            "bands": bands}
+
+
 def physical_vector(props, aug: Augmentation, mu: float) -> np.ndarray:
     """``[mass, com(3), I1, I2, I3, mu]`` of the part after ``aug`` (props from the part frame)."""
     s = aug.scale

@@ -105,8 +105,29 @@ def _targets(args: argparse.Namespace) -> int:
                           supersample=args.supersample, classes=classes, rotation=args.rotation, **ranges)
     t0 = time.perf_counter()
     out = generate_targets(args.out, config, args.seed, workers=args.workers, overwrite=args.overwrite)
-    return report_written(out, time.perf_counter() - t0, f"{args.count} samples of {parts} parts at {args.grid}^3",
-                          (args.count, "samples"), args.json, parts=parts, samples=args.count, grid=args.grid)
+    seconds = time.perf_counter() - t0
+    poses = _poses(out)
+    code = report_written(out, seconds, f"{args.count} samples of {parts} parts at {args.grid}^3",
+                          (args.count, "samples"), args.json, parts=parts, samples=args.count, grid=args.grid,
+                          poses=poses)
+    lo, hi = poses["size_mm"]
+    aligned = ", ".join(f"{b['size_mm'][0]:.0f}-{b['size_mm'][1]:.0f} mm: {100 * b['axis_aligned']:.0f} %"
+                        for b in poses["bands"])
+    print(f"  parts of {lo:.0f}-{hi:.0f} mm after the scale; axis-aligned samples: "
+          f"{100 * poses['axis_aligned']:.1f} % ({aligned})")
+    return code
+
+
+def _poses(path: Path) -> dict:
+    """Sizes and axis-aligned fraction of a target set just written (:func:`targets.poses_by_size`)."""
+    import h5py
+
+    from ..targets import poses_by_size
+    from ..training_range import sample_sizes
+
+    with h5py.File(path, "r") as f:
+        rotations = f["samples/rotation"][:]
+    return poses_by_size(sample_sizes(path), rotations)
 
 
 def report_written(out: Path, seconds: float, what: str, rate_of: tuple[int, str], json_path: Path | None,
