@@ -898,3 +898,48 @@ def test_the_6d_held_out_tables_come_from_the_committed_records():
         lo, hi = p["interval"]
         assert (p["only_a"], p["only_b"]) == (only_a, only_b)
         assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
+
+
+def test_the_every_size_ae1_comes_from_the_committed_records():
+    """docs/autoencoders.md, "Every part size that fits the grid": the table rebuilt from the committed
+    evaluations, each set scored on the same samples by every AE1; the two earlier AE1s' default-set figures
+    are their committed eval.json bit for bit; the wide set's make-up is its command's summary; the committed
+    weights are the ones scored, and the screened AE3 (docs/grasp-aware.md) holds the 50-epoch one."""
+    from grammargrasp.report import transfer_table
+
+    folder = ROOT / "docs" / "data" / "ae1-wide"
+    doc = (ROOT / "docs" / "autoencoders.md").read_text()
+    assert transfer_table(folder) in doc
+    manifest = json.loads((folder / "manifest.json").read_text())
+    for s in manifest["sets"]:
+        sizes = {json.loads((folder / m["name"] / f"{s['name']}.json").read_text())["n_samples"]
+                 for m in manifest["models"]}
+        assert len(sizes) == 1, (s, sizes)
+    full = ROOT / "docs" / "data" / "ablation-ae1-full"
+    for name, committed in (("shipped", "maxpool-50"), ("strided-fw4-50", "strided-fw4-50")):
+        assert (json.loads((folder / name / "targets16.json").read_text())
+                == json.loads((full / committed / "eval.json").read_text()))
+    poses = json.loads((folder / "wide16-summary.json").read_text())["poses"]
+    assert [round(v) for v in poses["size_mm"]] == [34, 110] and f"{100 * poses['axis_aligned']:.1f} %" in doc
+    by_band = {int(b["size_mm"][0]): round(100 * b["axis_aligned"]) for b in poses["bands"]}
+    assert all(by_band[lo] == 0 for lo in (30, 40, 50, 60)) and by_band[100] == 95
+    for run in ("wide-fw4", "wide-fw4-75"):
+        side = json.loads((folder / run / "ae1.json").read_text())
+        assert side["weights_sha256"] == _sha256(folder / run / "ae1.safetensors")
+        rng = side["training_range"]  # the range the import warning will name (docs: 34-110 mm, 14 g to 1.6 kg)
+        assert [round(1e3 * v) for v in rng["size_m"]] == [34, 110]
+        assert [round(1e3 * v) for v in rng["mass_kg"]] == [14, 1642]
+    ae3 = json.loads((folder / "ae3-wide" / "ae3.json").read_text())
+    assert ae3["ae1_sha256"] == json.loads((folder / "wide-fw4" / "ae1.json").read_text())["weights_sha256"]
+
+
+def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
+    """docs/grasp-aware.md, "AE1 trained on every part size": the validation sweep and both adapt sets against
+    the committed `tuned-pose-6d` ones."""
+    v6, w = ROOT / "docs" / "data" / "val-6d", ROOT / "docs" / "data" / "ae1-wide"
+    sweep_rows, rows = screen_rows({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
+                                    "AE1 of every size": (w / "sweep-val", w / "adapt-val")}, "tuned-pose-6d")
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for line in sweep_rows + rows:
+        assert line in doc, line
+    assert json.loads((w / "sweep-val" / "settings.json").read_text())["split"] == "val"
