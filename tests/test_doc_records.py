@@ -943,3 +943,19 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     for line in sweep_rows + rows:
         assert line in doc, line
     assert json.loads((w / "sweep-val" / "settings.json").read_text())["split"] == "val"
+    sweep_rows, rows = screen_rows({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
+                                    "AE1 and grasps of every size": (w / "sweep-val-g", w / "adapt-val-g")},
+                                   "tuned-pose-6d")
+    for line in sweep_rows + rows:
+        assert line in doc, line
+    for seed in (0, 1):  # the same validation tasks as the default's screen
+        pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
+                 for d in (v6 / "adapt-B", w / "adapt-val", w / "adapt-val-g")]
+        assert pairs[0] == pairs[1] == pairs[2]
+    grasps = json.loads((w / "grasps-wide" / "summary.json").read_text())
+    counts = (grasps["ungraspable_pairs"], grasps["all"]["pairs"], grasps["all"]["pairs_with_a_success"])
+    assert counts == (490, 1010, 835)
+    assert f"{100 * grasps['all']['positive_rate']:.1f} % of the {grasps['episodes']:,} candidates" in doc
+    side = json.loads((w / "ae3-wideg" / "ae3.json").read_text())
+    assert side["ae1_sha256"] == json.loads((w / "wide-fw4-75" / "ae1.json").read_text())["weights_sha256"]
+    assert f"{side['metrics']['pose_error_mm']:.2f} mm and {side['metrics']['pose_error_deg']:.1f} deg" in doc
