@@ -832,6 +832,17 @@ def screen_rows(sources: dict[str, tuple[Path, Path]], base: str) -> tuple[list[
     return sweep_rows, rows
 
 
+def assert_screen_in_doc(sources: dict[str, tuple[Path, Path]], base: str = "tuned-pose-6d") -> None:
+    """Every row of :func:`screen_rows` of ``sources`` is a line of docs/grasp-aware.md, and every sweep ran on
+    the validation split."""
+    sweep_rows, rows = screen_rows(sources, base)
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    for line in sweep_rows + rows:
+        assert line in doc, line
+    for sweep, _ in sources.values():
+        assert json.loads((sweep / "settings.json").read_text())["split"] == "val"
+
+
 def test_the_6d_validation_screen_comes_from_the_committed_records():
     data = ROOT / "docs" / "data" / "val-6d"
     sources = {label: (data / f"sweep-{w}", data / f"adapt-{w}")
@@ -846,12 +857,8 @@ def test_the_target_rows_agent_screen_comes_from_the_committed_records():
     """docs/grasp-aware.md, "AE3 on every target: the agent screen": the validation sweep and both adapt sets
     of `--target-rows 256` against the committed `tuned-pose-6d` ones; no interval of the screen excludes 0."""
     v6, vt = ROOT / "docs" / "data" / "val-6d", ROOT / "docs" / "data" / "val-target-rows"
-    sweep_rows, rows = screen_rows({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
-                                    "`--target-rows 256`": (vt / "sweep-T", vt / "adapt-T")}, "tuned-pose-6d")
-    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
-    for line in sweep_rows + rows:
-        assert line in doc, line
-    assert json.loads((vt / "sweep-T" / "settings.json").read_text())["split"] == "val"
+    assert_screen_in_doc({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
+                          "`--target-rows 256`": (vt / "sweep-T", vt / "adapt-T")})
 
 
 def test_the_wider_z_c_agent_screen_comes_from_the_committed_records():
@@ -937,17 +944,10 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     """docs/grasp-aware.md, "AE1 trained on every part size": the validation sweep and both adapt sets against
     the committed `tuned-pose-6d` ones."""
     v6, w = ROOT / "docs" / "data" / "val-6d", ROOT / "docs" / "data" / "ae1-wide"
-    sweep_rows, rows = screen_rows({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
-                                    "AE1 of every size": (w / "sweep-val", w / "adapt-val")}, "tuned-pose-6d")
+    base = {"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B")}
+    assert_screen_in_doc(base | {"AE1 of every size": (w / "sweep-val", w / "adapt-val")})
+    assert_screen_in_doc(base | {"AE1 and grasps of every size": (w / "sweep-val-g", w / "adapt-val-g")})
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
-    for line in sweep_rows + rows:
-        assert line in doc, line
-    assert json.loads((w / "sweep-val" / "settings.json").read_text())["split"] == "val"
-    sweep_rows, rows = screen_rows({"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B"),
-                                    "AE1 and grasps of every size": (w / "sweep-val-g", w / "adapt-val-g")},
-                                   "tuned-pose-6d")
-    for line in sweep_rows + rows:
-        assert line in doc, line
     for seed in (0, 1):  # the same validation tasks as the default's screen
         pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
                  for d in (v6 / "adapt-B", w / "adapt-val", w / "adapt-val-g")]
