@@ -947,11 +947,15 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     base = {"tuned-pose-6d": (v6 / "sweep-B", v6 / "adapt-B")}
     assert_screen_in_doc(base | {"AE1 of every size": (w / "sweep-val", w / "adapt-val")})
     assert_screen_in_doc(base | {"AE1 and grasps of every size": (w / "sweep-val-g", w / "adapt-val-g")})
+    assert_screen_in_doc(base | {"AE1 and 1,536 graspable pairs of every size": (w / "sweep-val-g2300",
+                                                                             w / "adapt-val-g2300")})
+    more = json.loads((w / "grasps-wide2300" / "summary.json").read_text())
+    assert (more["ungraspable_pairs"], more["all"]["pairs"], more["all"]["pairs_with_a_success"]) == (764, 1536, 1278)
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     for seed in (0, 1):  # the same validation tasks as the default's screen
         pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
-                 for d in (v6 / "adapt-B", w / "adapt-val", w / "adapt-val-g")]
-        assert pairs[0] == pairs[1] == pairs[2]
+                 for d in (v6 / "adapt-B", w / "adapt-val", w / "adapt-val-g", w / "adapt-val-g2300")]
+        assert all(p == pairs[0] for p in pairs)
     grasps = json.loads((w / "grasps-wide" / "summary.json").read_text())
     counts = (grasps["ungraspable_pairs"], grasps["all"]["pairs"], grasps["all"]["pairs_with_a_success"])
     assert counts == (490, 1010, 835)
