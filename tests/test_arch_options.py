@@ -25,7 +25,7 @@ from grammargrasp.errors import InputError
 from grammargrasp.feature_metrics import stock_voxels
 from grammargrasp.metrics import evaluate_checkpoint
 from grammargrasp.models import TargetAE, TargetAEConfig, ae1_loss
-from grammargrasp.models.layers import VoxelDecoder, VoxelEncoder
+from grammargrasp.models.layers import VoxelDecoder, VoxelEncoder, standardiser
 from grammargrasp.train import AE1Config, AE2Config, load_targets, train_ae1, train_ae2
 from grammargrasp.train.data import load_target_extras
 from grammargrasp.train.jobs import class_labels, removed_material
@@ -315,6 +315,82 @@ def test_a_class_only_ae1_is_scored_as_a_classifier_and_refused_by_ae3(data: dic
         AE1Config(data="x", class_only=True, feature_weight=1.0)
 
 
+# --- AE1's physical vector standardised in log space (--log-scales) -----------------------------------------
+
+
+def _log_model(masses: list[float]) -> tuple[TargetAE, torch.Tensor, torch.Tensor]:
+    """An AE1 with log_scales, standardised on parts of the given masses (moments ~ mass^(5/3))."""
+    m = torch.tensor(masses, dtype=torch.float32)[:, None]
+    p = torch.cat([m, 0.01 * torch.randn(len(masses), 3), 1e-4 * m ** (5 / 3) * torch.tensor([1.0, 1.5, 2.0]),
+                   torch.full((len(masses), 1), 0.5)], dim=1)
+    e = torch.tensor([[50.0, 20.0, 300.0]]).expand(len(masses), 3) + torch.randn(len(masses), 3)
+    model = TargetAE(TargetAEConfig(grid_n=8, channels=(2, 2, 2), hidden=8, latent=4, log_scales=True))
+    mean, std = standardiser(model.vector_features(p, e))
+    model.set_normalisation(mean, std, standardiser(torch.cat([p, e], dim=1))[1])
+    return model, p, e
+
+
+def test_log_scales_weigh_a_relative_error_alike_on_small_and_large_parts() -> None:
+    from grammargrasp.models import LOG_COLUMNS
+
+    torch.manual_seed(0)
+    model, p, e = _log_model([0.014, 0.05, 0.2, 0.8, 1.6])
+    v = model.normalise_vector(p, e)
+    si = torch.cat([p, e], dim=1)
+    logs = list(LOG_COLUMNS)
+    by_hand = si.clone()
+    by_hand[:, logs] = si[:, logs].log()
+    torch.testing.assert_close(v, (by_hand - model.vector_mean) / model.vector_std)
+    torch.testing.assert_close(model._from_standard(v), si, rtol=1e-5, atol=1e-7)  # exp undoes the log
+    # 10 % too heavy costs the same standardised error on the 14 g part as on the 1.6 kg one
+    heavy = p.clone()
+    heavy[:, 0] *= 1.1
+    d = (model.normalise_vector(heavy, e) - v)[:, 0]
+    torch.testing.assert_close(d, torch.full_like(d, d[0].item()))
+    # the vector tolerance stays in SI units, not in the log units of vector_std
+    torch.testing.assert_close(model.vector_scale, standardiser(si)[1])
+    assert not torch.allclose(model.vector_scale, model.vector_std)
+    with pytest.raises(ValueError, match="si_std"):
+        model.set_normalisation(model.vector_mean, model.vector_std)
+
+
+def test_a_log_scales_ae1_trains_reloads_decodes_positive_masses_and_feeds_ae3(data: dict[str, Path],
+                                                                           tmp_path: Path) -> None:
+    from grammargrasp.train import AE3Config, train_ae3
+
+    r = train_ae1(AE1Config(data=str(data["targets"]), out=str(tmp_path / "log"), epochs=1, latent=6,
+                            log_scales=True, test_fraction=0.2, **TINY))
+    model, side = ckpt.load_model(r.checkpoint, "ae1")
+    assert model.config.log_scales and side["training"]["log_scales"] is True
+    assert side["normalisation"]["log_columns"] == [0, 4, 5, 6]
+    tr = load_targets(data["targets"])
+    with torch.no_grad():
+        phys, env = model.decode_vector(torch.randn(50, 6, generator=torch.Generator().manual_seed(0)) * 3)
+    assert bool((phys[:, [0, 4, 5, 6]] > 0).all())  # exp: no latent decodes a mass or moment <= 0
+    m = evaluate_checkpoint("ae1", r.checkpoint, data["targets"])
+    assert math.isfinite(m["mass_rel_error"]) and 0.0 <= m["vector_accuracy"] <= 1.0
+    plain = ckpt.load_model(Path(ckpt.__file__).parent / "weights" / "ae3.safetensors", "ae3")[0].ae1
+    assert plain.config.log_scales is False and "vector_si_std" not in plain.state_dict()
+    r2 = train_ae2(AE2Config(data=str(data["fingertips"]), out=str(tmp_path / "f"), epochs=1, latent=8, pose_latent=3,
+                             **TINY))
+    r3 = train_ae3(AE3Config(data=str(data["targets"]), fingertips=str(data["fingertips"]), ae1=str(r.checkpoint),
+                             ae2=str(r2.checkpoint), out=str(tmp_path / "c"), epochs=1, latent=4, batch_size=8,
+                             threads=1, test_fraction=0.2))
+    assert ckpt.load_model(r3.checkpoint, "ae3")[0].ae1.config.log_scales
+    assert math.isfinite(r3.metrics["target_mass_rel_error"]) and len(tr.physical)
+
+
+def test_log_scales_refuse_a_set_with_a_mass_that_has_no_logarithm(tmp_path: Path) -> None:
+    import h5py
+
+    bad = write_targets(tmp_path / "bad.h5")
+    with h5py.File(bad, "r+") as f:
+        f["samples/physical"][0, 0] = 0.0
+    with pytest.raises(InputError, match="no logarithm.*without --log-scales"):
+        train_ae1(AE1Config(data=str(bad), out=str(tmp_path / "r"), epochs=1, latent=6, log_scales=True, **TINY))
+    assert not (tmp_path / "r" / "ae1.safetensors").exists()
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser()
     train_cmd.register(parser.add_subparsers())
@@ -327,6 +403,8 @@ def _parser() -> argparse.ArgumentParser:
     (["train", "ae2", "--data", "f.h5", "--feature-weight", "2"], "give it to train ae1"),
     (["train", "ae2", "--data", "f.h5", "--class-weight", "1"], "class head on AE1's z_T"),
     (["train", "ae2", "--data", "f.h5", "--class-only"], "classifier: give it to train ae1"),
+    (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--log-scales"], "physical vector: give it to "
+                                                                               "train ae1"),
     (["train", "ae1", "--data", "t.h5", "--class-only", "--class-weight", "1"], "trains the class alone"),
     (["train", "ae1", "--data", "t.h5", "--target-rows", "64"], "give them to train ae3 --grasps"),
     (["train", "ae2", "--data", "f.h5", "--fusion-hidden", "64,64"], "give it to train ae3"),
@@ -344,13 +422,14 @@ def test_train_cli_passes_the_options_through(data: dict[str, Path], tmp_path: P
     args = _parser().parse_args(["train", "ae1", "--data", str(data["targets"]), "--epochs", "1", "--batch-size", "8",
                                  "--latent", "6", "--threads", "1", "--channels", "2,4,4", "--norm", "group",
                                  "--block", "residual", "--downsample", "strided", "--feature-weight", "1.5",
-                                 "--class-weight", "0.25", "--lr-schedule", "onecycle", "--out", str(tmp_path / "r")])
+                                 "--class-weight", "0.25", "--lr-schedule", "onecycle", "--log-scales",
+                                 "--out", str(tmp_path / "r")])
     assert args.func(args) == 0
     _, side = ckpt.load_model(tmp_path / "r" / "ae1.safetensors", "ae1")
     t = side["training"]
     assert (t["channels"], t["norm"], t["block"], t["downsample"], t["feature_weight"], t["lr_schedule"]) == (
         [2, 4, 4], "group", "residual", "strided", 1.5, "onecycle")
-    assert t["class_weight"] == 0.25
+    assert t["class_weight"] == 0.25 and t["log_scales"] is True
 
 
 # --- AE2's rotation output: a quaternion (the paper's) or two matrix columns ("6d") ------------------------

@@ -156,7 +156,7 @@ def evaluate_ae1(model: TargetAE, voxels: torch.Tensor, physical: torch.Tensor, 
         prob, p_hat, e_hat = model.decode(model.encode(v, p, e))
         _voxels(acc, "", prob, v)
         _feature(acc, "", prob, v, None if stock is None else stock[s])
-        _vector(acc, "", p_hat, e_hat, p, e, model.vector_std)
+        _vector(acc, "", p_hat, e_hat, p, e, model.vector_scale)
     return {"accuracy": acc.share("voxel", "vector"), "voxel_accuracy": acc.share("voxel"),
             "iou": acc.mean("iou"), **_feature_keys(acc, ""), "vector_accuracy": acc.share("vector"),
             **_vector_keys(acc, ""), "n_samples": len(voxels), "tolerance_rel": TOLERANCE}
@@ -202,7 +202,7 @@ def evaluate_ae3(gz: Grammarizer, target_voxels: torch.Tensor, physical: torch.T
         _voxels(acc, "t_", t_prob, tv)
         _feature(acc, "t_", t_prob, tv, None if stock is None else stock[s])
         _voxels(acc, "g_", g_prob, gv)
-        _vector(acc, "t_", p_hat, e_hat, p, e, gz.ae1.vector_std)
+        _vector(acc, "t_", p_hat, e_hat, p, e, gz.ae1.vector_scale)
         _pose(acc, "", q_hat, q, gz.ae2.position_std)
     return {"latent_accuracy": acc.share("lat_t", "lat_g"), "latent_t_accuracy": acc.share("lat_t"),
             "latent_g_accuracy": acc.share("lat_g"), "latent_mse": acc.mean("lat_mse"),

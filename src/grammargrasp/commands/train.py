@@ -80,6 +80,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--class-weight", type=float, default=0.0,
                    help="weight of a cross-entropy term of the feature class from z_T by a linear head, "
                         "so that the class is linear in the latent (ae1; default 0, no head)")
+    p.add_argument("--log-scales", action="store_true",
+                   help="standardise the mass and principal moments as logarithms, so a relative error costs "
+                        "the same on small and large parts (ae1; default: SI units, the paper's)")
     p.add_argument("--class-only", action="store_true",
                    help="train AE1's encoder and class head on the class alone, no reconstruction: the "
                         "supervised ceiling of the linear probe for this encoder and data (ae1; the weights "
@@ -161,12 +164,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--fusion-hidden sets AE3's MLP: give it to train ae3 (--channels shapes AE1 and AE2)")
     if args.model != "ae1" and args.class_only:
         raise InputError("--class-only trains AE1's encoder as a classifier: give it to train ae1")
+    if args.model != "ae1" and args.log_scales:
+        raise InputError("--log-scales sets how AE1 standardises the physical vector: give it to train ae1")
     if args.model != "ae1" and args.class_weight:
         raise InputError("--class-weight trains a class head on AE1's z_T: give it to train ae1")
     try:
         if args.model == "ae1":
             cfg, fn = AE1Config(data=args.data, feature_weight=args.feature_weight,
-                                      class_weight=args.class_weight, class_only=args.class_only, **voxel,
+                                      class_weight=args.class_weight, class_only=args.class_only,
+                                      log_scales=args.log_scales, **voxel,
                                       **common), train_ae1
         elif args.model == "ae2":
             cfg, fn = AE2Config(data=args.data, rotation=args.rotation, **voxel, **common), train_ae2

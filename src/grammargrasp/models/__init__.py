@@ -1,6 +1,7 @@
 """Models of paper section III: AE1 (target), AE2 (fingertip + pose), AE3 (fusion), the Grammarizer."""
 
 from .autoencoders import (
+    LOG_COLUMNS,
     N_ENVIRONMENT,
     N_PHYSICAL,
     N_POSE,
@@ -18,6 +19,7 @@ from .layers import init_parameters, quat_canonical, standardiser
 from .losses import ae1_loss, ae2_loss, ae3_loss, pose_loss, voxel_loss
 
 __all__ = [
+    "LOG_COLUMNS",
     "N_ENVIRONMENT",
     "N_PHYSICAL",
     "N_POSE",

@@ -53,6 +53,10 @@ class TargetAEConfig:
     classes: int = 0
     """Feature classes of the linear class head on z_T (``train ae1 --class-weight``); 0: no head (the
     paper's)."""
+    log_scales: bool = False
+    """Standardise the mass and the three principal moments as logarithms (``train ae1 --log-scales``), so
+    that a relative error costs the same on a 20 g part as on a 1.5 kg one, and decode them through exp.
+    False: every column standardised in SI units (the paper's)."""
 
     def __post_init__(self) -> None:
         check_grid(self.grid_n)
@@ -134,6 +138,11 @@ class FusionAEConfig:
         return config_json(self)
 
 
+LOG_COLUMNS = (0, 4, 5, 6)
+"""Columns of the [physical, environment] vector that ``log_scales`` takes as logarithms: the mass and the
+principal moments I1-I3 (positive for any solid, and spread over orders of magnitude across part sizes)."""
+
+
 def _buffers(module: nn.Module, name: str, k: int) -> None:
     module.register_buffer(f"{name}_mean", torch.zeros(k))
     module.register_buffer(f"{name}_std", torch.ones(k))
@@ -156,14 +165,43 @@ class TargetAE(nn.Module):
         if c.classes:
             self.class_head = nn.Linear(c.latent, c.classes)  # linear: the class must be linear in z_T
         _buffers(self, "vector", N_PHYSICAL + N_ENVIRONMENT)
+        if c.log_scales:  # the SI spread, for the vector tolerance, which vector_std no longer is
+            self.register_buffer("vector_si_std", torch.ones(N_PHYSICAL + N_ENVIRONMENT))
 
-    def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+    def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor, si_std: torch.Tensor | None = None) -> None:
+        """mean, std: of ``vector_features`` over the training rows; si_std: the SI std of the raw vector
+        (needed with ``log_scales``, where it differs from std)."""
         self.vector_mean.copy_(mean)
         self.vector_std.copy_(std)
+        if self.config.log_scales:
+            if si_std is None:
+                raise ValueError("an AE1 with log_scales needs the SI std of the vector (si_std)")
+            self.vector_si_std.copy_(si_std)
+
+    @property
+    def vector_scale(self) -> torch.Tensor:
+        """Per-column spread of the [physical, environment] vector in SI units over the training rows (the
+        scale of the vector-accuracy tolerance)."""
+        return self.vector_si_std if self.config.log_scales else self.vector_std
+
+    def vector_features(self, physical: torch.Tensor, environment: torch.Tensor) -> torch.Tensor:
+        """The (B, 11) vector as standardised: SI, with LOG_COLUMNS as logarithms under ``log_scales``."""
+        v = torch.cat([physical, environment], dim=1).to(torch.float32)  # (B, 11)
+        if self.config.log_scales:
+            v = v.clone()
+            v[:, LOG_COLUMNS] = v[:, LOG_COLUMNS].clamp_min(1e-30).log()
+        return v
 
     def normalise_vector(self, physical: torch.Tensor, environment: torch.Tensor) -> torch.Tensor:
-        v = torch.cat([physical, environment], dim=1).to(torch.float32)  # (B, 11)
-        return (v - self.vector_mean) / self.vector_std
+        return (self.vector_features(physical, environment) - self.vector_mean) / self.vector_std
+
+    def _from_standard(self, v: torch.Tensor) -> torch.Tensor:
+        """Standardised (B, 11) -> SI (the inverse of normalise_vector)."""
+        v = v * self.vector_std + self.vector_mean
+        if self.config.log_scales:
+            v = v.clone()
+            v[:, LOG_COLUMNS] = v[:, LOG_COLUMNS].exp()
+        return v
 
     def encode(self, voxels: torch.Tensor, physical: torch.Tensor, environment: torch.Tensor) -> torch.Tensor:
         h = torch.relu(self.enc_fc(self.encoder(voxels)))  # (B, hidden)
@@ -183,13 +221,13 @@ class TargetAE(nn.Module):
 
     def decode_vector(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """z_T -> physical (B, 8), environment (B, 3) in SI, without the voxel decoder."""
-        v = self.vector_head(z) * self.vector_std + self.vector_mean
+        v = self._from_standard(self.vector_head(z))
         return v[:, :N_PHYSICAL], v[:, N_PHYSICAL:]
 
     def decode(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """z_T -> occupancy probability (B, n, n, n), physical (B, 8), environment (B, 3) in SI."""
         logits, v = self.decode_parts(z)
-        v = v * self.vector_std + self.vector_mean
+        v = self._from_standard(v)
         return torch.sigmoid(logits), v[:, :N_PHYSICAL], v[:, N_PHYSICAL:]
 
 

@@ -87,6 +87,10 @@ class AE1Config(TrainConfig):
     """Weight of a cross-entropy term of the feature class, predicted from z_T by a linear head, so that
     the class is linear in the latent (the linear probe of ``evaluate ae1``). 0: no head (the paper's
     loss). Needs the labels a generated dataset stores; samples without one (label -1) are left out."""
+    log_scales: bool = False
+    """Standardise the mass and the principal moments as logarithms (``--log-scales``): across parts of every
+    size the mass spans two orders of magnitude and the moments five, so in SI units the loss all but ignores
+    the small parts' errors. False: SI standardisation (the paper's)."""
     class_only: bool = False
     """Train the encoder and the linear class head on the class cross-entropy alone, with no
     reconstruction: the supervised ceiling of the linear probe for this encoder and data (how much of the

@@ -15,6 +15,7 @@ from ..errors import InputError
 from ..metrics import class_head_accuracy, evaluate_ae1, evaluate_ae2, evaluate_ae3
 from ..models import (
     FingertipAEConfig,
+    LOG_COLUMNS,
     FusionAEConfig,
     Grammarizer,
     TargetAEConfig,
@@ -111,10 +112,14 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
     labels = class_labels(data) if cfg.class_weight > 0 or cfg.class_only else None
     model = fresh_model(TargetAEConfig(grid_n=data.grid_n, latent=cfg.latent or 32, channels=cfg.channels,
                                        hidden=cfg.hidden, norm=cfg.norm, block=cfg.block,
-                                       downsample=cfg.downsample,
+                                       downsample=cfg.downsample, log_scales=cfg.log_scales,
                                        classes=len(CLASS_NAMES) if labels is not None else 0), g_init)
-    mean, std = standardiser(torch.cat([data.physical[tr], data.environment[tr]], dim=1))
-    model.set_normalisation(mean, std)
+    p_tr, e_tr = data.physical[tr], data.environment[tr]
+    if cfg.log_scales and not bool((p_tr[:, list(LOG_COLUMNS)] > 0).all()):
+        raise InputError(f"{data.path}: a training sample has a mass or principal moment <= 0, which has no "
+                         "logarithm: train without --log-scales, or rebuild the set with `grammargrasp data targets`")
+    mean, std = standardiser(model.vector_features(p_tr, e_tr))
+    model.set_normalisation(mean, std, standardiser(torch.cat([p_tr, e_tr], dim=1))[1])
     model.to(dev)
     pw = _pos_weight(cfg.pos_weight, data.voxels, tr)
     removed = removed_material(data) if cfg.feature_weight > 0 else None
@@ -133,7 +138,8 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
         return evaluate_ae1(m, data.voxels[va], data.physical[va], data.environment[va])
 
     return Job("ae1", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
-                {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist()},
+                {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist(),
+                                   "log_columns": list(LOG_COLUMNS) if cfg.log_scales else []},
                  "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()},
                  "training_range": target_range(data, tr)},
                 metrics)
