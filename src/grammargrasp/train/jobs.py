@@ -14,8 +14,8 @@ from .. import checkpoint as ckpt
 from ..errors import InputError
 from ..metrics import class_head_accuracy, evaluate_ae1, evaluate_ae2, evaluate_ae3
 from ..models import (
-    FingertipAEConfig,
     LOG_COLUMNS,
+    FingertipAEConfig,
     FusionAEConfig,
     Grammarizer,
     TargetAEConfig,
