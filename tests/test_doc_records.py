@@ -949,12 +949,14 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     assert_screen_in_doc(base | {"AE1 and grasps of every size": (w / "sweep-val-g", w / "adapt-val-g")})
     assert_screen_in_doc(base | {"AE1 and 1,536 graspable pairs of every size": (w / "sweep-val-g2300",
                                                                              w / "adapt-val-g2300")})
+    assert_screen_in_doc(base | {"AE1 of every size, 75 epochs": (w / "sweep-val-75", w / "adapt-val-75")})
     more = json.loads((w / "grasps-wide2300" / "summary.json").read_text())
     assert (more["ungraspable_pairs"], more["all"]["pairs"], more["all"]["pairs_with_a_success"]) == (764, 1536, 1278)
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     for seed in (0, 1):  # the same validation tasks as the default's screen
         pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
-                 for d in (v6 / "adapt-B", w / "adapt-val", w / "adapt-val-g", w / "adapt-val-g2300")]
+                 for d in (v6 / "adapt-B", w / "adapt-val", w / "adapt-val-g", w / "adapt-val-g2300",
+                           w / "adapt-val-75")]
         assert all(p == pairs[0] for p in pairs)
     grasps = json.loads((w / "grasps-wide" / "summary.json").read_text())
     counts = (grasps["ungraspable_pairs"], grasps["all"]["pairs"], grasps["all"]["pairs_with_a_success"])
@@ -963,3 +965,10 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     side = json.loads((w / "ae3-wideg" / "ae3.json").read_text())
     assert side["ae1_sha256"] == json.loads((w / "wide-fw4-75" / "ae1.json").read_text())["weights_sha256"]
     assert f"{side['metrics']['pose_error_mm']:.2f} mm and {side['metrics']['pose_error_deg']:.1f} deg" in doc
+    side = json.loads((w / "ae3-wide75" / "ae3.json").read_text())  # the 75-epoch AE1, the default grasp data
+    assert side["ae1_sha256"] == json.loads((w / "wide-fw4-75" / "ae1.json").read_text())["weights_sha256"]
+    assert json.loads((w / "ae3-wide75" / "config.json").read_text())["grasps"] == "grasps1500.h5"
+    m, e = side["metrics"], json.loads((w / "ae3-wide75" / "eval.json").read_text())
+    assert f"head AUC {m['head_auc']:.3f}" in doc
+    assert f"within {m['pose_error_mm']:.2f} mm and {m['pose_error_deg']:.1f} deg" in doc
+    assert f"IoU {e['target_iou']:.3f}" in doc and f"mass error of {100 * e['target_mass_rel_error']:.1f} %" in doc
