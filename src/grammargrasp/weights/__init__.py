@@ -13,6 +13,11 @@
   ``grammargrasp train ae3 --grasps``, docs/grasps.md), the default until 2026-12-17;
 - ``ae3-random.safetensors``, name ``random-pairing``: AE3 on random (target, fingertip, random pose)
   pairs, the paper's pairing, kept for the ablation;
+- ``ae3-every-size.safetensors``, name ``every-size``: the ``tuned-pose-6d`` recipe and grasp data on the AE1
+  trained on parts of every size that fits the grid (``data targets --edge-range 0.04,0.11 --rotation fit``,
+  34-110 mm; 75 epochs, ``docs/data/ae1-wide/wide-fw4-75``), screened level with ``tuned-pose-6d`` on the
+  validation split (docs/grasp-aware.md, "AE1 trained on every part size"); for parts larger than the
+  default's 40-75 mm;
 - ``ae3-masked.safetensors``, name ``masked``: the grasp-aware recipe plus a learned mask token over
   the fingertip slots (``train ae3 --grasps ... --mask``), which ``grammargrasp design`` needs to
   propose a fingertip for a part (docs/design.md).
@@ -29,7 +34,8 @@ from ..errors import InputError
 WEIGHTS_DIR = Path(__file__).resolve().parent
 NAMED = {"tuned-pose-6d": WEIGHTS_DIR / "ae3-tuned-pose-6d.safetensors",
          "tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors", "grasp-aware": WEIGHTS_DIR / "ae3.safetensors",
-         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors"}
+         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors",
+         "every-size": WEIGHTS_DIR / "ae3-every-size.safetensors"}
 """Shipped checkpoints by name (``--weights NAME``)."""
 DEFAULT = "tuned-pose-6d"
 """The name of the weights a command loads without ``--weights``."""
