@@ -202,6 +202,21 @@ def test_shipped_weights_carry_a_training_range() -> None:
         assert six[key] == pytest.approx(four[key], rel=1e-12), key
 
 
+def test_the_warning_names_shipped_weights_trained_on_parts_like_it() -> None:
+    from grammargrasp import weights
+
+    default, wide = (weights.load(n)[1] for n in ("tuned-pose-6d", "every-size"))
+    p = np.array([0.9, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1.2e-3, 0.4])  # 900 g, 95 mm: a FeatureNet-sized part
+    line = tr.warn_outside(p, default, "the tuned-pose-6d weights", 0.095, "tuned-pose-6d")
+    assert "mass 900 g (trained 13.6 to 518 g)" in line and line.endswith("(--weights every-size)")
+    assert tr.warn_outside(p, wide, "the every-size weights", 0.095, "every-size") is None  # inside its range
+    heavy = p.copy()
+    heavy[0] = 5.0  # no shipped weights saw a 5 kg part: the warning suggests none
+    line = tr.warn_outside(heavy, wide, "the every-size weights", 0.095, "every-size")
+    assert "mass 5000 g (trained 14.2 to 1642 g)" in line and "--weights" not in line
+    assert tr.covering_weights(p, 0.095, skip="every-size") is None
+
+
 def test_import_mesh_warns_about_a_part_outside_the_training_range(tmp_path: Path) -> None:
     import trimesh
 
@@ -210,6 +225,7 @@ def test_import_mesh_warns_about_a_part_outside_the_training_range(tmp_path: Pat
     assert proc.returncode == 0, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if "outside what the shipped weights were trained on" in ln]
     assert len(lines) == 1 and "size 100 mm" in lines[0] and "mass" in lines[0]
+    assert lines[0].endswith("the every-size weights were trained on parts like it (--weights every-size)")
     trimesh.creation.box((50, 50, 50)).export(tmp_path / "ok.stl")
     proc = run_cli("data", "import-mesh", "ok.stl", "--units", "mm", "--out", "o.h5", cwd=tmp_path)
     assert proc.returncode == 0 and "outside what" not in proc.stderr

@@ -81,10 +81,26 @@ def _fmt(x: float) -> str:
     return f"{x:.0f}" if 1e3 <= abs(x) < 1e6 else f"{x:.2e}"
 
 
+def covering_weights(physical: np.ndarray, size: float | None = None, skip: str | None = None) -> str | None:
+    """The first shipped weights' name (``weights.NAMED`` order) whose training range holds the part, other
+    than ``skip`` and any whose sidecar this install lacks or stores no range; None when none does."""
+    from .weights import NAMED
+
+    for name, path in NAMED.items():
+        side = path.with_suffix(".json")
+        if name == skip or not side.is_file():
+            continue
+        rng = json.loads(side.read_text()).get("training_range")
+        if rng and not outside(physical, rng, size):
+            return name
+    return None
+
+
 def warn_outside(physical: np.ndarray, sidecar: dict | None, weights: str = "the weights",
-                 size: float | None = None) -> str | None:
-    """Log one warning line when the part lies outside the range ``sidecar`` was trained on; -> the line,
-    or None (inside, or a sidecar without a stored range)."""
+                 size: float | None = None, loaded: str | None = None) -> str | None:
+    """Log one warning line when the part lies outside the range ``sidecar`` was trained on, naming the
+    shipped weights trained on parts like it if there are any (``loaded``: the name of the weights in use,
+    never suggested); -> the line, or None (inside, or a sidecar without a stored range)."""
     rng = (sidecar or {}).get("training_range")
     if not rng:
         return None
@@ -93,6 +109,9 @@ def warn_outside(physical: np.ndarray, sidecar: dict | None, weights: str = "the
         return None
     line = (f"warning: this part lies outside what {weights} were trained on: {'; '.join(found)}; "
             "expect poorer reconstructions and latents")
+    better = covering_weights(physical, size, skip=loaded)
+    if better:
+        line += f"; the {better} weights were trained on parts like it (--weights {better})"
     log.warning(line)
     return line
 

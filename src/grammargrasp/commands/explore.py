@@ -75,7 +75,7 @@ def explore_command(args: argparse.Namespace) -> dict:
     used = None if args.space != "latent" else args.weights or weights.DEFAULT  # what settings.json records
     named = used in weights.NAMED
     warn_outside(sample.physical, side, f"the {used} weights" if named else f"the weights {used}",
-                 target_size(sample))
+                 target_size(sample), used if named else None)
     tip = resolve_fingertip(args.fingertip)
     env = Environment.parse(args.environment) if args.environment else None
     log = args.out / "episodes.jsonl"

@@ -29,9 +29,10 @@ def grasp(target: str, fingertip: str, pose: str, environment: str | None = None
     from ..sim import Scene, SimTarget, run_episode
     from ..training_range import shipped_sidecar, target_size, warn_outside
     from ..userparts import resolve_target
+    from ..weights import DEFAULT
 
     sample = resolve_target(target, units)
-    warn_outside(sample.physical, shipped_sidecar(), "the shipped weights", target_size(sample))
+    warn_outside(sample.physical, shipped_sidecar(), "the shipped weights", target_size(sample), DEFAULT)
     tgt = SimTarget.from_sample(sample, name=sample.source)
     env = Environment.parse(environment) if environment is not None else Environment.from_vector(sample.environment)
     p = parse_pose(pose)
