@@ -989,6 +989,18 @@ def test_shipped_every_size_weights_hold_the_every_size_ae1():
     assert side["training_range"]["mass_kg"][1] > 1.5 > six["training_range"]["mass_kg"][1]
 
 
+def test_docs_list_every_shipped_checkpoint_and_the_default():
+    from grammargrasp import weights
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "autoencoders.md").read_text()
+    table = doc[doc.index("## The shipped weights"):doc.index("The figures of this section")]
+    for name, path in weights.NAMED.items():
+        assert f"| `{name}`" in table and f"| `{path.stem}` |" in table, name
+    assert f"| `{weights.DEFAULT}` (the default" in table and table.count("(the default since") == 1
+    count = {5: "Five", 6: "Six", 7: "Seven", 8: "Eight"}[len(weights.NAMED)]
+    assert f"{count} checkpoints ship" in table
+
+
 def test_the_anchors_adam_is_torchs_adam_bit_for_bit() -> None:
     # experiments.Adam stands in for torch.optim.Adam (whose import costs each worker about 2 s): the same
     # arithmetic, so 300 steps on a non-convex loss give the very same parameters.
