@@ -940,6 +940,25 @@ def test_the_every_size_ae1_comes_from_the_committed_records():
     assert ae3["ae1_sha256"] == json.loads((folder / "wide-fw4" / "ae1.json").read_text())["weights_sha256"]
 
 
+def test_the_log_scales_screen_comes_from_the_committed_records():
+    """docs/autoencoders.md, "Mass and inertia in log space": the validation table rebuilt from the records; the
+    two runs differ in --log-scales alone, ran the same epochs, and were scored on the validation split."""
+    from grammargrasp.report import transfer_table
+
+    folder = ROOT / "docs" / "data" / "ae1-wide" / "log-scales"
+    doc = (ROOT / "docs" / "autoencoders.md").read_text()
+    assert transfer_table(folder) in doc and transfer_table(folder).startswith("| validation set |")
+    z, log = (json.loads((folder / m / "config.json").read_text()) for m in ("wide-z10", "wide-log-10"))
+    assert {k for k in z if z[k] != log[k]} == {"log_scales", "out"} and log["log_scales"] and z["epochs"] == 10
+    for m in ("wide-z10", "wide-log-10"):
+        with open(folder / m / "log.csv") as f:
+            assert len(f.readlines()) == 11
+        minutes = sum(float(line.split(",")[7]) for line in (folder / m / "log.csv").read_text().splitlines()[1:]) / 60
+        assert f"# {minutes:.1f} min here" in doc
+        side = json.loads((folder / m / "ae1.json").read_text())
+        assert side["normalisation"].get("log_columns", []) == ([0, 4, 5, 6] if m == "wide-log-10" else [])
+
+
 def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     """docs/grasp-aware.md, "AE1 trained on every part size": the validation sweep and both adapt sets against
     the committed `tuned-pose-6d` ones."""

@@ -180,19 +180,25 @@ def transfer_table(folder: str | Path) -> str:
     """Markdown: each AE1 of ``folder`` scored on each held-out set, one row per (set, model), sets outermost.
 
     ``folder/manifest.json`` names the models (``{"models": [{"name", "label"}, ...]}``: what each was trained
-    on, in words) and the test sets (``{"sets": [{"name", "label"}, ...]}``); the cell ``folder/MODEL/SET.json``
-    is what ``evaluate ae1 --checkpoint MODEL --data SET.h5 --split test --json`` wrote. The box-fill column is
-    the set's own baseline, so it is the same for every model of a set."""
+    on, in words) and the held-out sets (``{"sets": [{"name", "label"}, ...]}``); the cell ``folder/MODEL/SET.json``
+    is what ``evaluate ae1 --checkpoint MODEL --data SET.h5 --split SPLIT --json`` wrote, SPLIT the manifest's
+    ``"split"`` ("test" when absent; the first column says which). With ``"inertia": true`` a column gives the
+    mean relative error of the three principal moments. The box-fill column is the set's own baseline, so it is
+    the same for every model of a set."""
     import json
 
     root = Path(folder)
     manifest = json.loads((root / "manifest.json").read_text())
-    rows = ["| test set | AE1 trained on | samples | IoU | box fill IoU | feature IoU | probe accuracy "
-            "| mass error | COM error |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    split = {"test": "test", "val": "validation"}[manifest.get("split", "test")]
+    inertia = manifest.get("inertia", False)
+    extra = " | inertia error" if inertia else ""
+    rows = [f"| {split} set | AE1 trained on | samples | IoU | box fill IoU | feature IoU | probe accuracy "
+            f"| mass error{extra} | COM error |", "| --- " * (10 if inertia else 9) + "|"]
     for s in manifest["sets"]:
         for m in manifest["models"]:
             ev = json.loads((root / m["name"] / f"{s['name']}.json").read_text())
+            moments = f" | {100 * sum(ev[f'I{k}_rel_error'] for k in (1, 2, 3)) / 3:.1f} %" if inertia else ""
             rows.append(f"| {s['label']} | {m['label']} | {ev['n_samples']:,} | {ev['iou']:.3f} "
                         f"| {ev['bbox_fill_iou']:.3f} | {ev['feature_iou']:.3f} | {ev['probe_class_accuracy']:.3f} "
-                        f"| {100 * ev['mass_rel_error']:.1f} % | {ev['com_error_mm']:.2f} mm |")
+                        f"| {100 * ev['mass_rel_error']:.1f} %{moments} | {ev['com_error_mm']:.2f} mm |")
     return "\n".join(rows)
