@@ -907,6 +907,35 @@ def test_the_6d_held_out_tables_come_from_the_committed_records():
         assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
 
 
+def test_the_every_size_held_out_run_comes_from_the_committed_records():
+    """docs/grasp-aware.md, the held-out run with `every-size`: its records, tagged and merged with the committed
+    held-out ones, give the doc's rows; the same test pairs as the tuned-pose-6d run; it misses the
+    `pose-reanchored` goal the default meets, which is why the default stays; the sweep's rows are its records'."""
+    from grammargrasp.sweep import paired
+
+    data = ROOT / "docs" / "data"
+    low = _held_out_rows_in_doc(("adapt-every-size", "adapt-6d", "adapt-tuned-pose"),
+                                ("pose", "pose-reanchored", "pose-learned-start@es", "pose-learned-start@6d",
+                                 "latent-aligned-reopen@6d"), 1800, "latent-aligned-reopen@es",
+                                ("latent-aligned-reopen@es", "pose-learned-start@es"), 6 + 15, tags=("es", "6d", "-"))
+    assert low("pose-reanchored", "all") < 0 < low("pose-learned-start@es", "all")
+    pairs = [json.loads((data / f / "pairs.json").read_text()) for f in ("adapt-every-size", "adapt-6d")]
+    assert pairs[0]["pairs"] == pairs[1]["pairs"] and pairs[0]["pools"] == pairs[1]["pools"]
+
+    def load(name):
+        return [json.loads(x) for x in (data / name / "records.jsonl").read_text().splitlines()]
+
+    es, six, here = load("sweep-every-size"), load("sweep-6d"), load("sweep-gated-here")
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    _assert_sweep_rows(doc, ((es, "latent", "latent, `every-size`"), (six, "latent", "latent, `tuned-pose-6d`")))
+    for other, space, (only_a, only_b), text in ((six, "latent", (4, 6), "-2.2 episodes [-17.4, +13.0]"),
+                                                 (here, "pose", (6, 3), "-26.4 episodes [-38.8, -13.8]")):
+        p = paired(es, other, "latent", space)
+        lo, hi = p["interval"]
+        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
+        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
+
+
 def test_the_every_size_ae1_comes_from_the_committed_records():
     """docs/autoencoders.md, "Every part size that fits the grid": the table rebuilt from the committed
     evaluations, each set scored on the same samples by every AE1; the two earlier AE1s' default-set figures
