@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import json
 from pathlib import Path
 
@@ -919,6 +920,11 @@ def test_the_every_size_held_out_run_comes_from_the_committed_records():
                                  "latent-aligned-reopen@6d"), 1800, "latent-aligned-reopen@es",
                                 ("latent-aligned-reopen@es", "pose-learned-start@es"), 6 + 15, tags=("es", "6d", "-"))
     assert low("pose-reanchored", "all") < 0 < low("pose-learned-start@es", "all")
+    misses = collections.Counter(
+        r["pair"] for r in map(json.loads, (data / "adapt-every-size" / "records.jsonl").read_text().splitlines())
+        if r["agent"] == "latent-aligned-reopen" and r["kind"] == "gripper" and r["phase2"]
+        and r["phase2"]["reached_at"] is None)  # "7 of the 8 are on two of the 20 pairs (4 of 5 seeds, 3 of 5)"
+    assert sorted(misses.values(), reverse=True) == [4, 3, 1]
     pairs = [json.loads((data / f / "pairs.json").read_text()) for f in ("adapt-every-size", "adapt-6d")]
     assert pairs[0]["pairs"] == pairs[1]["pairs"] and pairs[0]["pools"] == pairs[1]["pools"]
 
