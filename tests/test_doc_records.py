@@ -992,6 +992,17 @@ def test_the_log_scales_screen_comes_from_the_committed_records():
         assert f"# {minutes:.1f} min here" in doc
         side = json.loads((folder / m / "ae1.json").read_text())
         assert side["normalisation"].get("log_columns", []) == ([0, 4, 5, 6] if m == "wide-log-10" else [])
+    # the 50-epoch log run continues the 10-epoch one row for row; its committed weights are the ones scored
+    # (their sidecar's validation figures are the wide set's); the 50-epoch SI row is wide-fw4's 50 epochs
+    wide = folder.parent
+    ten, fifty = ((wide / d / "log.csv").read_text().splitlines() for d in ("log-scales/wide-log-10", "wide-log-50"))
+    assert len(fifty) == 51 and fifty[:11] == ten
+    side = json.loads((wide / "wide-log-50" / "ae1.json").read_text())
+    ev = json.loads((folder / "wide-log-50" / "wide16.json").read_text())
+    assert side["epoch"] == 50 and side["training"]["log_scales"] and side["metrics"]["iou"] == ev["iou"]
+    assert len((wide / "wide-fw4" / "log.csv").read_text().splitlines()) == 51  # 50 epochs (best: 48)
+    minutes = sum(float(line.split(",")[7]) for line in fifty[11:]) / 60
+    assert f"# {minutes:.1f} min more here" in doc
 
 
 def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
