@@ -1015,13 +1015,15 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     assert_screen_in_doc(base | {"AE1 and 1,536 graspable pairs of every size": (w / "sweep-val-g2300",
                                                                              w / "adapt-val-g2300")})
     assert_screen_in_doc(base | {"AE1 of every size, 75 epochs": (w / "sweep-val-75", w / "adapt-val-75")})
+    assert_screen_in_doc(base | {"AE1 of every size, 50 epochs, `--log-scales`": (w / "sweep-val-log",
+                                                                              w / "adapt-val-log")})
     more = json.loads((w / "grasps-wide2300" / "summary.json").read_text())
     assert (more["ungraspable_pairs"], more["all"]["pairs"], more["all"]["pairs_with_a_success"]) == (764, 1536, 1278)
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     for seed in (0, 1):  # the same validation tasks as the default's screen
         pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
                  for d in (v6 / "adapt-B", w / "adapt-val", w / "adapt-val-g", w / "adapt-val-g2300",
-                           w / "adapt-val-75")]
+                           w / "adapt-val-75", w / "adapt-val-log")]
         assert all(p == pairs[0] for p in pairs)
     grasps = json.loads((w / "grasps-wide" / "summary.json").read_text())
     counts = (grasps["ungraspable_pairs"], grasps["all"]["pairs"], grasps["all"]["pairs_with_a_success"])
@@ -1037,3 +1039,13 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     assert f"head AUC {m['head_auc']:.3f}" in doc
     assert f"within {m['pose_error_mm']:.2f} mm and {m['pose_error_deg']:.1f} deg" in doc
     assert f"IoU {e['target_iou']:.3f}" in doc and f"mass error of {100 * e['target_mass_rel_error']:.1f} %" in doc
+    side = json.loads((w / "ae3-wlog" / "ae3.json").read_text())  # the 50-epoch log-scales AE1, default grasps
+    assert side["ae1_sha256"] == json.loads((w / "wide-log-50" / "ae1.json").read_text())["weights_sha256"]
+    e2 = json.loads((w / "ae3-wlog" / "eval.json").read_text())
+    assert f"mass within {100 * e2['target_mass_rel_error']:.1f} %" in doc
+    assert f"target IoU {e2['target_iou']:.3f} against {e['target_iou']:.3f}" in doc
+    assert f"head AUC {side['metrics']['head_auc']:.3f} against {m['head_auc']:.3f}" in doc
+    _, vs75 = screen_rows({"AE1 of every size, 75 epochs": (w / "sweep-val-75", w / "adapt-val-75"),
+                           "log": (w / "sweep-val-log", w / "adapt-val-log")}, "AE1 of every size, 75 epochs")
+    cells = next(r for r in vs75 if r.startswith("| log | all |")).split(" | ")
+    assert f"(re-adaptation {cells[2]}, first task {cells[3].rstrip(' |')})" in doc.replace("\n  ", " ")
