@@ -933,7 +933,7 @@ def test_the_every_size_held_out_run_comes_from_the_committed_records():
 
     es, six, here = load("sweep-every-size"), load("sweep-6d"), load("sweep-gated-here")
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
-    _assert_sweep_rows(doc, ((es, "latent", "latent, `every-size`"), (six, "latent", "latent, `tuned-pose-6d`")))
+    _assert_sweep_rows(doc, ((es, "latent", "latent, first `every-size` (SI)"), (six, "latent", "latent, `tuned-pose-6d`")))
     for other, space, (only_a, only_b), text in ((six, "latent", (4, 6), "-2.2 episodes [-17.4, +13.0]"),
                                                  (here, "pose", (6, 3), "-26.4 episodes [-38.8, -13.8]")):
         p = paired(es, other, "latent", space)

@@ -971,17 +971,18 @@ def test_shipped_tuned_pose_6d_weights_hold_the_longer_trained_autoencoders():
 
 
 def test_shipped_every_size_weights_hold_the_every_size_ae1():
-    """--weights every-size: the tuned-pose-6d recipe, AE2 and grasp data on the committed 75-epoch AE1 of
-    every size; they are the AE3 of the committed validation screen, and their training range is that AE1's."""
+    """--weights every-size: the tuned-pose-6d recipe, AE2 and grasp data on the committed 50-epoch
+    --log-scales AE1 of every size; they are the AE3 of the committed validation screen, and their training
+    range is that AE1's."""
     from grammargrasp import weights
 
     root = Path(__file__).resolve().parents[1] / "docs" / "data"
     g, side = weights.load("every-size")
     six = weights.load("tuned-pose-6d")[1]
     assert g.grasp_aware and side["ae2_sha256"] == six["ae2_sha256"] and side["ae1_sha256"] != six["ae1_sha256"]
-    digest = hashlib.sha256((root / "ae1-wide" / "wide-fw4-75" / "ae1.safetensors").read_bytes()).hexdigest()
-    assert side["ae1_sha256"] == digest
-    screened = json.loads((root / "ae1-wide" / "ae3-wide75" / "ae3.json").read_text())
+    digest = hashlib.sha256((root / "ae1-wide" / "wide-log-50" / "ae1.safetensors").read_bytes()).hexdigest()
+    assert side["ae1_sha256"] == digest and g.ae1.config.log_scales
+    screened = json.loads((root / "ae1-wide" / "ae3-wlog" / "ae3.json").read_text())
     assert side == screened  # the very weights the screen ran
     t = side["training"]
     assert (t["grasps"], t["tune_pose"], t["pose_path_weight"]) == (six["training"]["grasps"], "path", 10.0)

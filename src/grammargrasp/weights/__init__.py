@@ -15,9 +15,9 @@
   pairs, the paper's pairing, kept for the ablation;
 - ``ae3-every-size.safetensors``, name ``every-size``: the ``tuned-pose-6d`` recipe and grasp data on the AE1
   trained on parts of every size that fits the grid (``data targets --edge-range 0.04,0.11 --rotation fit``,
-  34-110 mm; 75 epochs, ``docs/data/ae1-wide/wide-fw4-75``), screened level with ``tuned-pose-6d`` on the
-  validation split (docs/grasp-aware.md, "AE1 trained on every part size"); for parts larger than the
-  default's 40-75 mm;
+  34-110 mm) with mass and inertia standardised in log space (``train ae1 --log-scales``, 50 epochs,
+  ``docs/data/ae1-wide/wide-log-50``), screened level with ``tuned-pose-6d`` on the validation split
+  (docs/grasp-aware.md, "AE1 trained on every part size"); for parts larger than the default's 40-75 mm;
 - ``ae3-masked.safetensors``, name ``masked``: the grasp-aware recipe plus a learned mask token over
   the fingertip slots (``train ae3 --grasps ... --mask``), which ``grammargrasp design`` needs to
   propose a fingertip for a part (docs/design.md).
