@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import hashlib
 import json
 from pathlib import Path
 
@@ -933,10 +934,44 @@ def test_the_every_size_held_out_run_comes_from_the_committed_records():
 
     es, six, here = load("sweep-every-size"), load("sweep-6d"), load("sweep-gated-here")
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
-    _assert_sweep_rows(doc, ((es, "latent", "latent, first `every-size` (SI)"), (six, "latent", "latent, `tuned-pose-6d`")))
+    _assert_sweep_rows(doc, ((es, "latent", "latent, first `every-size` (SI)"),
+                             (six, "latent", "latent, `tuned-pose-6d`")))
     for other, space, (only_a, only_b), text in ((six, "latent", (4, 6), "-2.2 episodes [-17.4, +13.0]"),
                                                  (here, "pose", (6, 3), "-26.4 episodes [-38.8, -13.8]")):
         p = paired(es, other, "latent", space)
+        lo, hi = p["interval"]
+        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
+        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
+
+
+def test_the_log_scales_every_size_held_out_run_comes_from_the_committed_records():
+    """docs/grasp-aware.md, the held-out run with `every-size` (the --log-scales AE1): its rows from the records,
+    merged with the committed held-out ones; the same test pairs; it beats `pose-reanchored` and
+    `pose-learned-start` with intervals above 0; the sweep reaches 80 % on at least 95 % of the runs."""
+    from grammargrasp.sweep import paired, summarize_sweep
+
+    data = ROOT / "docs" / "data"
+    low = _held_out_rows_in_doc(("adapt-every-size-log", "adapt-every-size", "adapt-6d", "adapt-tuned-pose"),
+                                ("pose", "pose-reanchored", "pose-learned-start@log", "latent-aligned-reopen@6d",
+                                 "latent-aligned-reopen@es"), 2200, "latent-aligned-reopen@log",
+                                ("latent-aligned-reopen@log", "pose-learned-start@log"), 6 + 15,
+                                tags=("log", "es", "6d", "-"))
+    assert low("pose-reanchored", "all") > 0 and low("pose-learned-start@log", "all") > 0 and low("pose", "target") > 0
+    pairs = [json.loads((data / f / "pairs.json").read_text()) for f in ("adapt-every-size-log", "adapt-6d")]
+    assert pairs[0]["pairs"] == pairs[1]["pairs"] and pairs[0]["pools"] == pairs[1]["pools"]
+    assert pairs[0]["settings"]["weights"] == hashlib.sha256(
+        (ROOT / "src" / "grammargrasp" / "weights" / "ae3-every-size.safetensors").read_bytes()).hexdigest()
+
+    def load(name):
+        return [json.loads(x) for x in (data / name / "records.jsonl").read_text().splitlines()]
+
+    log, six, here = load("sweep-every-size-log"), load("sweep-6d"), load("sweep-gated-here")
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    _assert_sweep_rows(doc, ((log, "latent", "latent, `every-size`"),))
+    assert summarize_sweep(log)["spaces"]["latent"]["all"]["reach_rate"] >= 0.95
+    for other, space, (only_a, only_b), text in ((six, "latent", (4, 2), "-8.6 episodes [-21.0, +3.8]"),
+                                                 (here, "pose", (9, 2), "-32.7 episodes [-46.3, -19.4]")):
+        p = paired(log, other, "latent", space)
         lo, hi = p["interval"]
         assert (p["only_a"], p["only_b"]) == (only_a, only_b)
         assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
