@@ -1000,7 +1000,7 @@ def test_the_every_size_ae1_comes_from_the_committed_records():
     assert [round(v) for v in poses["size_mm"]] == [34, 110] and f"{100 * poses['axis_aligned']:.1f} %" in doc
     by_band = {int(b["size_mm"][0]): round(100 * b["axis_aligned"]) for b in poses["bands"]}
     assert all(by_band[lo] == 0 for lo in (30, 40, 50, 60)) and by_band[100] == 95
-    for run in ("wide-fw4", "wide-fw4-75"):
+    for run in ("wide-fw4", "wide-fw4-75", "wide-log-50"):
         side = json.loads((folder / run / "ae1.json").read_text())
         assert side["weights_sha256"] == _sha256(folder / run / "ae1.safetensors")
         rng = side["training_range"]  # the range the import warning will name (docs: 34-110 mm, 14 g to 1.6 kg)
