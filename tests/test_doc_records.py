@@ -97,6 +97,24 @@ def _assert_sweep_rows(doc: str, rows) -> None:
         assert row in doc, row
 
 
+def _sweep_records(name: str) -> list[dict]:
+    """The records of the committed sweep docs/data/NAME."""
+    return [json.loads(x) for x in (ROOT / "docs" / "data" / name / "records.jsonl").read_text().splitlines()]
+
+
+def _assert_paired_in_doc(doc: str, records: list[dict], comparisons) -> None:
+    """Each (other records, other space, (only_a, only_b), text): the run-by-run comparison of the latent search
+    of ``records`` with that space of ``other`` reaches (only_a, only_b) runs that the other does not, and its
+    mean difference with interval reads as ``text`` (which may add bold), which is in ``doc``."""
+    from grammargrasp.sweep import paired
+
+    for other, space, (only_a, only_b), text in comparisons:
+        p = paired(records, other, "latent", space)
+        lo, hi = p["interval"]
+        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
+        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" in text and text in doc
+
+
 def _held_out_table(folders: tuple[str, ...], baselines: tuple[str, ...], runs: int,
                     tags: tuple[str, ...] | None = None) -> tuple[str, str]:
     """(the adapt report's table of the merged held-out records in docs/data/FOLDER, docs/grasp-aware.md);
@@ -464,7 +482,7 @@ def test_the_aligned_held_out_tables_come_from_the_committed_records():
     figures and run-by-run comparisons, which meet the issue's explore goals."""
     import json
 
-    from grammargrasp.sweep import paired, summarize_sweep
+    from grammargrasp.sweep import summarize_sweep
 
     data = ROOT / "docs" / "data"
     baselines = ("pose", "pose-reanchored", "pose-learned-start", "pose-knn-prior", "latent-gated")
@@ -486,13 +504,8 @@ def test_the_aligned_held_out_tables_come_from_the_committed_records():
     assert a["reach_rate"] >= 0.95 and a["median_episodes_capped"] <= pose["median_episodes_capped"]
     _assert_sweep_rows(doc, ((aligned, "latent", "latent, `--latent-basis decoder` (the default basis)"),
                              (here, "latent", "latent, `--latent-basis axes`"), (here, "pose", "pose")))
-    for other, space, (only_a, only_b), text in (
-            (here, "latent", (10, 0), "**-46.7 episodes [-59.9, -33.6]**"),
-            (here, "pose", (8, 1), "-27.4 episodes [-40.7, -13.8]")):
-        p = paired(aligned, other, "latent", space)
-        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
-        lo, hi = p["interval"]
-        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" in text and text in doc
+    _assert_paired_in_doc(doc, aligned, ((here, "latent", (10, 0), "**-46.7 episodes [-59.9, -33.6]**"),
+                                         (here, "pose", (8, 1), "-27.4 episodes [-40.7, -13.8]")))
 
 
 def test_the_reopen_validation_rows_come_from_the_committed_records():
@@ -886,7 +899,6 @@ def test_the_6d_held_out_tables_come_from_the_committed_records():
     """docs/grasp-aware.md, the held-out run with `tuned-pose-6d`: its records, tagged, merged with the earlier
     held-out experiments' give the doc's agent and improvement rows, which beat `pose-reanchored` and
     `pose-learned-start` with intervals above 0; the sweep's rows and run-by-run comparisons are the records'."""
-    from grammargrasp.sweep import paired
 
     low = _held_out_rows_in_doc(("adapt-6d", "adapt-reopen", "adapt-tuned-pose"),
                                 ("pose", "pose-reanchored", "pose-learned-start@6d", "pose-learned-start",
@@ -895,25 +907,17 @@ def test_the_6d_held_out_tables_come_from_the_committed_records():
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     assert low("pose-reanchored", "all") > 0 and low("pose-learned-start@6d", "all") > 0 and low("pose", "target") > 0
 
-    def load(name):
-        return [json.loads(x) for x in (ROOT / "docs" / "data" / name / "records.jsonl").read_text().splitlines()]
-
-    six, aligned, here = load("sweep-6d"), load("sweep-aligned"), load("sweep-gated-here")
+    six, aligned, here = (_sweep_records(n) for n in ("sweep-6d", "sweep-aligned", "sweep-gated-here"))
     _assert_sweep_rows(doc, ((six, "latent", "latent, `tuned-pose-6d`"), (aligned, "latent", "latent, `tuned-pose`"),
                              (here, "pose", "pose")))
-    for other, space, (only_a, only_b), text in ((aligned, "latent", (2, 4), "+3.3 episodes [-9.8, +16.9]"),
-                                                 (here, "pose", (9, 4), "-24.2 episodes [-39.2, -9.4]")):
-        p = paired(six, other, "latent", space)
-        lo, hi = p["interval"]
-        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
-        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
+    _assert_paired_in_doc(doc, six, ((aligned, "latent", (2, 4), "+3.3 episodes [-9.8, +16.9]"),
+                                     (here, "pose", (9, 4), "-24.2 episodes [-39.2, -9.4]")))
 
 
 def test_the_every_size_held_out_run_comes_from_the_committed_records():
     """docs/grasp-aware.md, the held-out run with `every-size`: its records, tagged and merged with the committed
     held-out ones, give the doc's rows; the same test pairs as the tuned-pose-6d run; it misses the
     `pose-reanchored` goal the default meets, which is why the default stays; the sweep's rows are its records'."""
-    from grammargrasp.sweep import paired
 
     data = ROOT / "docs" / "data"
     low = _held_out_rows_in_doc(("adapt-every-size", "adapt-6d", "adapt-tuned-pose"),
@@ -929,26 +933,19 @@ def test_the_every_size_held_out_run_comes_from_the_committed_records():
     pairs = [json.loads((data / f / "pairs.json").read_text()) for f in ("adapt-every-size", "adapt-6d")]
     assert pairs[0]["pairs"] == pairs[1]["pairs"] and pairs[0]["pools"] == pairs[1]["pools"]
 
-    def load(name):
-        return [json.loads(x) for x in (data / name / "records.jsonl").read_text().splitlines()]
-
-    es, six, here = load("sweep-every-size"), load("sweep-6d"), load("sweep-gated-here")
+    es, six, here = (_sweep_records(n) for n in ("sweep-every-size", "sweep-6d", "sweep-gated-here"))
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     _assert_sweep_rows(doc, ((es, "latent", "latent, first `every-size` (SI)"),
                              (six, "latent", "latent, `tuned-pose-6d`")))
-    for other, space, (only_a, only_b), text in ((six, "latent", (4, 6), "-2.2 episodes [-17.4, +13.0]"),
-                                                 (here, "pose", (6, 3), "-26.4 episodes [-38.8, -13.8]")):
-        p = paired(es, other, "latent", space)
-        lo, hi = p["interval"]
-        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
-        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
+    _assert_paired_in_doc(doc, es, ((six, "latent", (4, 6), "-2.2 episodes [-17.4, +13.0]"),
+                                    (here, "pose", (6, 3), "-26.4 episodes [-38.8, -13.8]")))
 
 
 def test_the_log_scales_every_size_held_out_run_comes_from_the_committed_records():
     """docs/grasp-aware.md, the held-out run with `every-size` (the --log-scales AE1): its rows from the records,
     merged with the committed held-out ones; the same test pairs; it beats `pose-reanchored` and
     `pose-learned-start` with intervals above 0; the sweep reaches 80 % on at least 95 % of the runs."""
-    from grammargrasp.sweep import paired, summarize_sweep
+    from grammargrasp.sweep import summarize_sweep
 
     data = ROOT / "docs" / "data"
     low = _held_out_rows_in_doc(("adapt-every-size-log", "adapt-every-size", "adapt-6d", "adapt-tuned-pose"),
@@ -962,19 +959,12 @@ def test_the_log_scales_every_size_held_out_run_comes_from_the_committed_records
     assert pairs[0]["settings"]["weights"] == hashlib.sha256(
         (ROOT / "src" / "grammargrasp" / "weights" / "ae3-every-size.safetensors").read_bytes()).hexdigest()
 
-    def load(name):
-        return [json.loads(x) for x in (data / name / "records.jsonl").read_text().splitlines()]
-
-    log, six, here = load("sweep-every-size-log"), load("sweep-6d"), load("sweep-gated-here")
+    log, six, here = (_sweep_records(n) for n in ("sweep-every-size-log", "sweep-6d", "sweep-gated-here"))
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     _assert_sweep_rows(doc, ((log, "latent", "latent, `every-size`"),))
     assert summarize_sweep(log)["spaces"]["latent"]["all"]["reach_rate"] >= 0.95
-    for other, space, (only_a, only_b), text in ((six, "latent", (4, 2), "-8.6 episodes [-21.0, +3.8]"),
-                                                 (here, "pose", (9, 2), "-32.7 episodes [-46.3, -19.4]")):
-        p = paired(log, other, "latent", space)
-        lo, hi = p["interval"]
-        assert (p["only_a"], p["only_b"]) == (only_a, only_b)
-        assert f"{p['mean_difference']:+.1f} episodes [{lo:+.1f}, {hi:+.1f}]" == text and text in doc
+    _assert_paired_in_doc(doc, log, ((six, "latent", (4, 2), "-8.6 episodes [-21.0, +3.8]"),
+                                     (here, "pose", (9, 2), "-32.7 episodes [-46.3, -19.4]")))
 
 
 def test_the_every_size_ae1_comes_from_the_committed_records():
