@@ -965,6 +965,12 @@ def test_the_log_scales_every_size_held_out_run_comes_from_the_committed_records
     assert summarize_sweep(log)["spaces"]["latent"]["all"]["reach_rate"] >= 0.95
     _assert_paired_in_doc(doc, log, ((six, "latent", (4, 2), "-8.6 episodes [-21.0, +3.8]"),
                                      (here, "pose", (9, 2), "-32.7 episodes [-46.3, -19.4]")))
+    ae3, head = (json.loads((data / "eval-every-size" / f).read_text()) for f in ("ae3_test.json", "head_test.json"))
+    default = json.loads((data / "eval-tuned-pose-6d" / "ae3_test.json").read_text())
+    assert f"IoU {ae3['target_iou']:.3f}\n  (the default: {default['target_iou']:.3f})" in doc
+    assert f"mass within {100 * ae3['target_mass_rel_error']:.1f} %" in doc
+    assert f"AUC {head['head_auc']:.3f} against {head['raw_pose_auc']:.3f}" in doc and head["head_beats_raw_pose"]
+    assert f"within {head['ae3_pose_mm']:.2f} mm and {head['ae3_pose_deg']:.1f} deg" in doc
 
 
 def test_the_every_size_ae1_comes_from_the_committed_records():
