@@ -250,7 +250,35 @@ def test_adapt_report_tags_tell_one_agent_run_with_two_weights_apart(tmp_path):
         bad = run_cli("adapt", "--report", str(base), str(six), *extra, "--out", str(tmp_path / "x"))
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
     alone = run_cli("adapt", "--tag", "6d", "--targets", "t.h5", "--fingertips", "f.h5", "--out", str(tmp_path / "y"))
-    assert alone.returncode == 2 and "use it with --report" in alone.stderr
+    assert alone.returncode == 2 and "use it with --report" in alone.stderr and "--tag picks agents" in alone.stderr
+
+
+def test_adapt_report_only_keeps_the_agents_asked_for(tmp_path):
+    """--only: a merged report drawn with a few of its agents (committed held-out records, no simulation) has
+    only their figures, with the full merge's estimates; an agent that did not run is a clear error."""
+    from pathlib import Path
+
+    from conftest import run_cli
+
+    data = Path(__file__).resolve().parents[1] / "docs" / "data"
+    files = [str(data / f / "records.jsonl") for f in ("adapt-every-size-log", "adapt-tuned-pose")]
+    common = ["adapt", "--report", *files, "--tag", "log", "-", "--baselines", "pose,pose-reanchored"]
+    full = run_cli(*common, "--out", str(tmp_path / "full"))
+    few = run_cli(*common, "--only", "latent-aligned-reopen@log,pose,pose-reanchored", "--out", str(tmp_path / "few"))
+    assert full.returncode == 0 and few.returncode == 0, few.stderr
+    s, f = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("few", "full"))
+    assert set(s["agents"]) == {"latent-aligned-reopen@log", "pose", "pose-reanchored"} < set(f["agents"])
+    assert s["config"]["agents"] == ["latent-aligned-reopen@log", "pose", "pose-reanchored"]
+    key = "latent-aligned-reopen@log_vs_pose-reanchored"
+    for change in ("all", "gripper", "target"):  # the same estimates (the bootstrap's draws follow the agent set)
+        for phase in ("phase1", "phase2", "both_reached"):
+            assert s["improvement"][key][change][phase]["value"] == f["improvement"][key][change][phase]["value"]
+    assert set(s["improvement"]) == {key, "latent-aligned-reopen@log_vs_pose", "pose-reanchored_vs_pose"}
+    bad = run_cli(*common, "--only", "pose,latent", "--out", str(tmp_path / "x"))
+    assert bad.returncode == 2 and "--only: latent not among the agents" in bad.stderr and "Traceback" not in bad.stderr
+    alone = run_cli("adapt", "--only", "pose", "--targets", "t.h5", "--fingertips", "f.h5",
+                    "--out", str(tmp_path / "y"))
+    assert alone.returncode == 2 and "--only picks agents" in alone.stderr
 
 
 def test_task_pools_hold_out_the_parts_and_designs_the_weights_never_saw(files):

@@ -65,6 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --report: one tag per RECORDS file, appended to its agents' names as AGENT@TAG "
                    "(- for none), so that the same agent run with other weights can be compared; "
                    "--baselines may then name AGENT@TAG")
+    p.add_argument("--only", default=None, metavar="AGENTS",
+                   help="with --report: keep only these agents (AGENT@TAG after --tag) in the tables and plots, "
+                   "so that a merge of many runs can be drawn with the few agents a comparison needs")
     p.add_argument("--out", type=Path, default=Path("runs/adapt"), help="run folder (default runs/adapt)")
     p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON here")
     p.set_defaults(func=_adapt)
@@ -167,8 +170,29 @@ def _check_baselines_ran(asked: tuple[str, ...] | None, agents, where: str) -> N
                          "with --report ... --tag")
 
 
+def _keep_only(records: list, settings: dict | None, only: str) -> tuple[list, dict | None]:
+    """The records and settings of the agents named in ``only`` (--only), in their order; a name that ran in
+    none of the files is a clear error."""
+    from ..errors import InputError
+
+    keep = _names(only)
+    ran = sorted({r.agent for r in records})
+    missing = [a for a in keep if a not in ran]
+    if not keep or missing:
+        raise InputError(f"--only: {', '.join(missing) or 'no agent'} not among the agents of the records "
+                         f"({', '.join(ran)}): name agents that ran (AGENT@TAG after --tag)")
+    records = [r for r in records if r.agent in keep]
+    if settings is not None:
+        settings = {**settings, "agents": [a for a in settings.get("agents", []) if a in keep]}
+        if "weights_by_agent" in settings:
+            settings["weights_by_agent"] = {a: w for a, w in settings["weights_by_agent"].items() if a in keep}
+    return records, settings
+
+
 def report_command(args: argparse.Namespace) -> dict:
     records, settings = merge_runs(list(args.report), args.tag)
+    if args.only is not None:
+        records, settings = _keep_only(records, settings, args.only)
     _check_baselines_ran(_baselines(args), [r.agent for r in records], "the records")
     window = (settings or {}).get("window", args.window)
     threshold = (settings or {}).get("threshold", args.threshold)
@@ -185,8 +209,9 @@ def adapt_command(args: argparse.Namespace) -> dict:
     _baselines(args)  # a bad name fails here, before any run
     if args.report is not None:
         return report_command(args)
-    if args.tag is not None:
-        raise InputError("--tag names the agents of --report RECORDS files: use it with --report")
+    if args.tag is not None or args.only is not None:
+        raise InputError(f"{'--tag' if args.tag is not None else '--only'} picks agents of --report RECORDS "
+                         "files: use it with --report (a run's agents are --agents)")
     if args.targets is None or args.fingertips is None:
         raise InputError("--targets and --fingertips are required (or --report RECORDS to rebuild a report)")
     _check_baselines_ran(_baselines(args), _names(args.agents), "--agents")
