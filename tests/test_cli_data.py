@@ -104,15 +104,17 @@ def test_shipped_weights_load_and_decode_unit_quaternions():
     assert np.all(pose[:, 3] >= 0)
 
 
-def test_the_default_weights_are_the_tuned_pose_6d_ones():
+def test_the_default_weights_are_the_every_size_ones():
     from grammargrasp import weights
 
-    assert weights.resolve(None) == weights.SHIPPED == weights.NAMED["tuned-pose-6d"]
+    assert weights.resolve(None) == weights.SHIPPED == weights.NAMED["every-size"]
     g, side = weights.load()
     assert g.grasp_aware and side["training"]["tune_pose"] == "path" and side["training"]["pose_path_weight"] == 10
-    assert g.ae2.config.rotation == "6d"
-    assert weights.names_help().startswith("tuned-pose-6d (the default), tuned-pose, grasp-aware")
-    assert weights.resolve("grasp-aware").name == "ae3.safetensors"  # the earlier default, still by name
+    assert g.ae2.config.rotation == "6d" and g.ae1.config.log_scales
+    assert side["training_range"]["size_m"][1] > 0.1  # trained on parts as large as FeatureNet's 100 mm cubes
+    assert weights.names_help().startswith("every-size (the default), tuned-pose-6d, tuned-pose, grasp-aware")
+    for earlier in ("tuned-pose-6d", "grasp-aware"):  # earlier defaults, still by name
+        assert weights.resolve(earlier) == weights.NAMED[earlier] and weights.resolve(earlier).is_file()
 
 
 def test_show_refuses_a_non_png_output_and_makes_its_folder(tmp_path):

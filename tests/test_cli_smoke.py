@@ -104,3 +104,17 @@ def test_the_entry_point_itself_lists_every_command_and_fails_in_one_line(tmp_pa
     bad = run_cli(*BAD_INPUT["grasp"][0], cwd=tmp_path)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     assert bad.stderr.strip() == "grammargrasp grasp: error: box edges must be positive, got [0.0, 0.0, 0.0]"
+
+
+@pytest.mark.parametrize("bench", ["experiments", "explore", "penalty", "basis"])
+def test_a_bench_records_the_weights_it_ran_with_as_a_flag_its_parser_takes(bench: str) -> None:
+    """The benches that load AE3 weights write their command with ``--weights``, the default by name, so the
+    command in their JSON reruns with the same weights after the default changes."""
+    from grammargrasp import weights
+    from grammargrasp.commands.bench import weights_flag
+
+    assert weights_flag(None) == f" --weights {weights.DEFAULT}" and weights_flag("masked") == " --weights masked"
+    argv = ["bench", bench, "--targets", "t.h5", "--fingertips", "f.h5"] if bench in ("penalty", "basis") else \
+        ["bench", bench]
+    args = build_parser().parse_args([*argv, *weights_flag(None).split()])
+    assert args.weights == weights.DEFAULT

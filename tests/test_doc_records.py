@@ -5,6 +5,7 @@ from __future__ import annotations
 import collections
 import hashlib
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -1080,3 +1081,59 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
                            "log": (w / "sweep-val-log", w / "adapt-val-log")}, "AE1 of every size, 75 epochs")
     cells = next(r for r in vs75 if r.startswith("| log | all |")).split(" | ")
     assert f"(re-adaptation {cells[2]}, first task {cells[3].rstrip(' |')})" in doc.replace("\n  ", " ")
+
+
+def _doc_commands(path: Path) -> list[str]:
+    """The `grammargrasp ...` commands in the shell code blocks of a Markdown file, continuation lines joined."""
+    found, inside, lang, block = [], False, "", []
+    for line in path.read_text().splitlines():
+        if line.startswith("```"):
+            if inside and lang in ("", "bash", "sh"):
+                for joined in re.sub(r"\\\n\s*", " ", "\n".join(block)).splitlines():
+                    found += [c.strip() for c in re.findall(r"grammargrasp [^#;&|]*", joined)]
+            inside, lang, block = not inside, line[3:].strip(), []
+        elif inside:
+            block.append(line)
+    return found
+
+
+def test_every_doc_command_that_loads_weights_names_them():
+    """A command in docs/ that explores with AE3 weights (explore, sweep, adapt, the benches that load them)
+    names `--weights`, so that it reruns with the weights its figures came from after the default changes
+    (it changed on 2026-12-22 and 2026-12-24); `--report` and `--compare` only read records."""
+    uses = re.compile(r"grammargrasp (explore|sweep|adapt|bench (explore|experiments|penalty|basis))\b")
+    commands = [(p.name, c) for p in sorted((ROOT / "docs").glob("*.md")) for c in _doc_commands(p)]
+    loading = [(n, c) for n, c in commands if uses.match(c) and not re.search(r"--report|--compare", c)]
+    assert len(loading) > 40  # the parser finds the docs' commands
+    unnamed = [f"{n}: {c[:100]}" for n, c in loading if "--weights" not in c]
+    assert not unnamed, unnamed
+    assert any("--weights every-size" in c for _, c in loading)
+
+
+def test_the_readme_table_of_the_default_weights_comes_from_their_records():
+    """README, the default weights beside the paper's Table I: every figure from the committed evaluations of
+    `every-size` (AE2, AE3 and the head on the test split; its AE1 on both test sets)."""
+    from grammargrasp import weights
+
+    assert weights.DEFAULT == "every-size"
+    data = ROOT / "docs" / "data"
+    ae2, ae3, head = (json.loads((data / "eval-every-size" / f"{m}_test.json").read_text())
+                      for m in ("ae2", "ae3", "head"))
+    own, fn = (json.loads((data / "ae1-wide" / "wide-log-50" / f"{s}.json").read_text())
+               for s in ("targets16", "fn100"))
+    readme = (ROOT / "README.md").read_text()
+    table = readme[readme.index("The default weights (`every-size`) on the same held-out parts"):]
+    table = table[:table.index("\n\n", table.index("| model |"))]
+    rows = {r.split(" | ")[0].strip("| "): r for r in table.splitlines() if r.startswith("| A")}
+    assert f"| {own['accuracy']:.2%} | {own['iou']:.3f} |".replace("%", " %") in rows["AE1 (target), default parts"]
+    assert (f"| {fn['accuracy']:.2%} | {fn['iou']:.3f} (box fill {fn['bbox_fill_iou']:.3f}; feature IoU "
+            f"{fn['feature_iou']:.3f}) |").replace("%", " %") in rows["AE1 (target), FeatureNet-style 100 mm"]
+    assert f"mass {fn['mass_rel_error']:.1%}".replace("%", " %") in rows["AE1 (target), FeatureNet-style 100 mm"]
+    assert (f"| {ae2['accuracy']:.2%} | {ae2['iou']:.3f} | {ae2['pose_error_mm']:.2f} mm, "
+            f"{ae2['pose_error_deg']:.2f} deg "
+            f"(successful grasps: {head['ae2_pose_mm']:.2f} mm, {head['ae2_pose_deg']:.2f} deg) |"
+            ).replace("%", " %") in rows["AE2 (fingertip + pose)"]
+    assert (f"| {ae3['latent_accuracy']:.1%} (latent) | {ae3['target_iou']:.3f} (target, end to end) | "
+            f"{ae3['pose_error_mm']:.2f} mm, {ae3['pose_error_deg']:.1f} deg (successful grasps: "
+            f"{head['ae3_pose_mm']:.2f} mm, {head['ae3_pose_deg']:.1f} deg) |"
+            ).replace("%", " %") in rows["AE3 (fusion)"]

@@ -154,7 +154,7 @@ def test_evaluate_ae1_ae2_from_an_ae3_checkpoint(kind: str, runs: dict, tmp_path
 def test_evaluate_ae1_takes_a_shipped_name(runs: dict) -> None:
     from grammargrasp.weights import SHIPPED
 
-    by_name = evaluate_checkpoint("ae1", "tuned-pose-6d", runs["targets"], split="test")
+    by_name = evaluate_checkpoint("ae1", "every-size", runs["targets"], split="test")
     assert by_name == evaluate_checkpoint("ae1", SHIPPED, runs["targets"], split="test")  # the default
     assert by_name["n_samples"] > 0 and np.isfinite(by_name["feature_iou"])
 
@@ -220,15 +220,16 @@ def test_the_warning_names_shipped_weights_trained_on_parts_like_it() -> None:
 def test_import_mesh_warns_about_a_part_outside_the_training_range(tmp_path: Path) -> None:
     import trimesh
 
-    trimesh.creation.box((100, 100, 100)).export(tmp_path / "big.stl")
+    trimesh.creation.box((116, 116, 116)).export(tmp_path / "big.stl")
     proc = run_cli("data", "import-mesh", "big.stl", "--units", "mm", "--out", "b.h5", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if "outside what the shipped weights were trained on" in ln]
-    assert len(lines) == 1 and "size 100 mm" in lines[0] and "mass" in lines[0]
-    assert lines[0].endswith("the every-size weights were trained on parts like it (--weights every-size)")
-    trimesh.creation.box((50, 50, 50)).export(tmp_path / "ok.stl")
-    proc = run_cli("data", "import-mesh", "ok.stl", "--units", "mm", "--out", "o.h5", cwd=tmp_path)
-    assert proc.returncode == 0 and "outside what" not in proc.stderr
+    assert len(lines) == 1 and "size 116 mm (trained 34 to 110 mm)" in lines[0] and "mass" in lines[0]
+    assert "--weights" not in lines[0]  # no shipped weights saw a part this large
+    for edge in (100, 50):  # a FeatureNet-sized cube and a default-sized one: inside the default's range
+        trimesh.creation.box((edge,) * 3).export(tmp_path / f"ok{edge}.stl")
+        proc = run_cli("data", "import-mesh", f"ok{edge}.stl", "--units", "mm", "--out", f"o{edge}.h5", cwd=tmp_path)
+        assert proc.returncode == 0 and "outside what" not in proc.stderr, proc.stderr
 
 
 def test_cube_rotations_keep_a_100_mm_stock_axis_aligned(tmp_path: Path) -> None:
@@ -282,16 +283,16 @@ def test_fit_rotations_span_every_part_size_that_fits_the_grid(tmp_path: Path) -
 
 
 @pytest.mark.parametrize("argv, weights, heavy", [
-    (["grasp", "--target", "box:0.1", "--pose", "0,0,0.02,0,1,0,0"], "the shipped weights", True),
-    (["explore", "--target", "box:0.1,0.05,0.05", "--budget", "1", "--out", "e"], f"the {DEFAULT} weights", False),
+    (["grasp", "--target", "box:0.115", "--pose", "0,0,0.02,0,1,0,0"], "the shipped weights", True),
+    (["explore", "--target", "box:0.115,0.05,0.05", "--budget", "1", "--out", "e"], f"the {DEFAULT} weights", False),
 ])
 def test_grasp_and_explore_warn_about_a_part_outside_the_training_range(argv: list[str], weights: str, heavy: bool,
                                                                         tmp_path: Path) -> None:
     proc = run_cli(*argv, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if "outside what" in ln]
-    assert len(lines) == 1 and "size 100 mm (trained 34.1 to 75 mm)" in lines[0] and weights in lines[0]
-    assert ("mass 1240 g (trained 13.6 to 518 g)" in lines[0]) == heavy  # a 100 x 50 x 50 mm box weighs 310 g
+    assert len(lines) == 1 and "size 115 mm (trained 34 to 110 mm)" in lines[0] and weights in lines[0]
+    assert ("mass 1886 g (trained 14.2 to 1642 g)" in lines[0]) == heavy  # a 115 x 50 x 50 mm box weighs 357 g
     small = run_cli(*[("box:0.05" if a.startswith("box:") else "e2" if a == "e" else a) for a in argv], cwd=tmp_path)
     assert small.returncode == 0 and "outside what" not in small.stderr
 

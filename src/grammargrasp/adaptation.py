@@ -292,7 +292,7 @@ def run_adapt(targets: str | Path, fingertips: str | Path, out: str | Path,
     Checks that the datasets open and that the weights' grid is the targets', then runs
     :func:`run_experiment` (pairs in OUT/pairs.json, records in OUT/records.jsonl, resumable).
     ``weights``: an AE3 checkpoint or run folder, a shipped name, or None for the default shipped
-    weights (``tuned-pose-6d``). ``grasps``: the grasp dataset of agent ``pose-knn-prior``'s prior (its train
+    weights (``every-size``). ``grasps``: the grasp dataset of agent ``pose-knn-prior``'s prior (its train
     split only).
     ``explore.summarize(result.records)`` gives the tables' figures.
     """

@@ -18,7 +18,8 @@ if TYPE_CHECKING:
 
 def load_weights(weights: str | Path | None = None) -> Grammarizer:
     """The Grammarizer (AE1 + AE2 + AE3, with the grasp head when grasp-aware): a shipped name
-    (``tuned-pose-6d``, the default; ``tuned-pose``, ``grasp-aware``, ``random-pairing``, ``masked``), an AE3
+    (``every-size``, the default; ``tuned-pose-6d``, ``tuned-pose``, ``grasp-aware``, ``random-pairing``,
+    ``masked``), an AE3
     checkpoint or a run folder; the sidecar with the training config is ``weights.load(name)[1]`` after
     ``from grammargrasp import weights``."""
     from . import weights as shipped

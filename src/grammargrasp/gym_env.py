@@ -143,7 +143,7 @@ class GraspEnv(gym.Env):
     :class:`~grammargrasp.fingertips.Fingertip`, a family name or ``DATASET.h5:INDEX``; default ``flat``
     when no ``fingertips`` dataset is given) or ``fingertips``. ``reset(options={"target": i,
     "fingertip": j})`` picks dataset indices instead of drawing them. ``weights`` (latent mode): a loaded
-    Grammarizer, a checkpoint path or a shipped name (default: the shipped tuned-pose-6d weights).
+    Grammarizer, a checkpoint path or a shipped name (default: the shipped every-size weights).
     ``environment``: the ambient conditions of every grasp (default: each target sample's own).
     """
 

@@ -39,6 +39,14 @@ def machine() -> dict:
     return {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version()}
 
 
+def weights_flag(weights: str | None) -> str:
+    """`` --weights NAME`` for a bench's recorded command, the default named, so that the command reruns
+    with the weights it ran with after the default changes."""
+    from ..weights import DEFAULT
+
+    return f" --weights {weights or DEFAULT}"
+
+
 def _bench_data(args: argparse.Namespace) -> int:
     from ..targets import TargetConfig, generate_targets
 

@@ -34,7 +34,7 @@ def _run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..experiments import Task, TaskWorld
     from ..output import write_json
-    from .bench import machine
+    from .bench import machine, weights_flag
 
     if args.tasks <= 0:
         raise InputError(f"--tasks must be positive, got {args.tasks}")
@@ -56,8 +56,8 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError(f"no feasible task in {tries} tries: check the datasets")
     s = summarize_sensitivity(rows)
     result = {**machine(), "command": f"grammargrasp bench basis --targets {args.targets} --fingertips "
-              f"{args.fingertips} --tasks {args.tasks} --split {args.split} --seed {args.seed}", **s,
-              "per_task": rows}
+              f"{args.fingertips} --tasks {args.tasks} --split {args.split} --seed {args.seed}"
+              f"{weights_flag(args.weights)}", **s, "per_task": rows}
 
     def show(v: list[float]) -> str:
         return ", ".join(f"{x:.2f}" for x in v)

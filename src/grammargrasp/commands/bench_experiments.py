@@ -124,10 +124,10 @@ def bench_experiments(pairs: int = 3, seeds: int = 2, budget: int = 100, weights
 
 def _run(args: argparse.Namespace) -> int:
     from ..output import write_json
-    from .bench import machine
+    from .bench import machine, weights_flag
 
     result = {**machine(), "command": f"grammargrasp bench experiments --pairs {args.pairs} --seeds {args.seeds} "
-              f"--budget {args.budget} --repeats {args.repeats}",
+              f"--budget {args.budget} --repeats {args.repeats}{weights_flag(args.weights)}",
               **bench_experiments(args.pairs, args.seeds, args.budget, args.weights, args.repeats)}
     print(f"{result['runs']} adapt runs x {args.repeats} repeat(s) (passes {result['pass_order']}): "
           f"1 process {result['w1_runs_per_s']:.3f} runs/s, 2 processes "

@@ -84,9 +84,9 @@ def bench_explore(budget: int = 200, weights: str | None = None) -> dict:
 
 def _run(args: argparse.Namespace) -> int:
     from ..output import write_json
-    from .bench import machine
+    from .bench import machine, weights_flag
 
-    result = {**machine(), "command": f"grammargrasp bench explore --budget {args.budget}",
+    result = {**machine(), "command": f"grammargrasp bench explore --budget {args.budget}{weights_flag(args.weights)}",
               **bench_explore(args.budget, args.weights)}
     for k, v in result.items():
         if k.endswith("_overhead_ratio"):

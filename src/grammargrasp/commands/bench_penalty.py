@@ -55,7 +55,7 @@ def _run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..experiments import Task, TaskWorld
     from ..output import write_json
-    from .bench import machine
+    from .bench import machine, weights_flag
 
     if args.tasks <= 0 or args.batch < 2:
         raise InputError("--tasks must be positive and --batch at least 2")
@@ -76,7 +76,8 @@ def _run(args: argparse.Namespace) -> int:
         bar.close()
     s = summarize_scale(rows)
     result = {**machine(), "command": f"grammargrasp bench penalty --targets {args.targets} --fingertips "
-              f"{args.fingertips} --tasks {args.tasks} --batch {args.batch} --split {args.split} --seed {args.seed}",
+              f"{args.fingertips} --tasks {args.tasks} --batch {args.batch} --split {args.split} --seed {args.seed}"
+              f"{weights_flag(args.weights)}",
               "rule": RULE, **s, "per_task": rows,
               "without_success": {**summarize_failing(failing), "per_task": failing}}
     print(f"{s['tasks']} tasks ({s['tasks_with_quality_spread']} with quality spread): mean P_T "

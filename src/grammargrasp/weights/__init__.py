@@ -1,6 +1,12 @@
 """The shipped autoencoder weights: AE3 checkpoints that hold AE1, AE2 and AE3 (docs/autoencoders.md).
 
-- ``ae3-tuned-pose-6d.safetensors``, name ``tuned-pose-6d``, the default since 2026-12-22: the
+- ``ae3-every-size.safetensors``, name ``every-size``, the default since 2026-12-24: the ``tuned-pose-6d``
+  recipe and grasp data on the AE1 trained on parts of every size that fits the grid (``data targets
+  --edge-range 0.04,0.11 --rotation fit``, 34-110 mm) with mass and inertia standardised in log space
+  (``train ae1 --log-scales``, 50 epochs, ``docs/data/ae1-wide/wide-log-50``), screened level with
+  ``tuned-pose-6d`` on the validation split (docs/grasp-aware.md, "AE1 trained on every part size") and
+  chosen for the range of parts it covers;
+- ``ae3-tuned-pose-6d.safetensors``, name ``tuned-pose-6d``, the default from 2026-12-22 to 2026-12-24: the
   ``tuned-pose`` recipe on the longer-trained autoencoders, AE1 after 50 epochs
   (``docs/data/reproduce-full/state/ae1``) and AE2 with the 6d rotation output after 50 epochs
   (``docs/data/ablation-ae2-full/6d-constant``; docs/autoencoders.md), chosen on the validation split
@@ -13,11 +19,6 @@
   ``grammargrasp train ae3 --grasps``, docs/grasps.md), the default until 2026-12-17;
 - ``ae3-random.safetensors``, name ``random-pairing``: AE3 on random (target, fingertip, random pose)
   pairs, the paper's pairing, kept for the ablation;
-- ``ae3-every-size.safetensors``, name ``every-size``: the ``tuned-pose-6d`` recipe and grasp data on the AE1
-  trained on parts of every size that fits the grid (``data targets --edge-range 0.04,0.11 --rotation fit``,
-  34-110 mm) with mass and inertia standardised in log space (``train ae1 --log-scales``, 50 epochs,
-  ``docs/data/ae1-wide/wide-log-50``), screened level with ``tuned-pose-6d`` on the validation split
-  (docs/grasp-aware.md, "AE1 trained on every part size"); for parts larger than the default's 40-75 mm;
 - ``ae3-masked.safetensors``, name ``masked``: the grasp-aware recipe plus a learned mask token over
   the fingertip slots (``train ae3 --grasps ... --mask``), which ``grammargrasp design`` needs to
   propose a fingertip for a part (docs/design.md).
@@ -32,12 +33,12 @@ from pathlib import Path
 from ..errors import InputError
 
 WEIGHTS_DIR = Path(__file__).resolve().parent
-NAMED = {"tuned-pose-6d": WEIGHTS_DIR / "ae3-tuned-pose-6d.safetensors",
+NAMED = {"every-size": WEIGHTS_DIR / "ae3-every-size.safetensors",
+         "tuned-pose-6d": WEIGHTS_DIR / "ae3-tuned-pose-6d.safetensors",
          "tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors", "grasp-aware": WEIGHTS_DIR / "ae3.safetensors",
-         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors",
-         "every-size": WEIGHTS_DIR / "ae3-every-size.safetensors"}
+         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors"}
 """Shipped checkpoints by name (``--weights NAME``)."""
-DEFAULT = "tuned-pose-6d"
+DEFAULT = "every-size"
 """The name of the weights a command loads without ``--weights``."""
 SHIPPED = NAMED[DEFAULT]
 """The default shipped checkpoint."""
@@ -69,5 +70,5 @@ def load(path: str | Path | None = None):
 
 
 def names_help() -> str:
-    """The shipped names for a ``--weights`` help text, the default first: "tuned-pose-6d (the default), ..."."""
+    """The shipped names for a ``--weights`` help text, the default first: "every-size (the default), ..."."""
     return ", ".join(f"{n} (the default)" if n == DEFAULT else n for n in NAMED)
