@@ -1033,6 +1033,13 @@ def test_the_log_scales_screen_comes_from_the_committed_records():
     ev = json.loads((folder / "wide-log-50" / "wide16.json").read_text())
     assert side["epoch"] == 50 and side["training"]["log_scales"] and side["metrics"]["iou"] == ev["iou"]
     assert len((wide / "wide-fw4" / "log.csv").read_text().splitlines()) == 51  # 50 epochs (best: 48)
+    # the 75-epoch log run resumes the committed 50-epoch state row for row (the resume is bit-identical, so
+    # its command remakes the weights, which are not committed); its sidecar's validation figures are the row's
+    seventy = (wide / "wide-log-75" / "log.csv").read_text().splitlines()
+    assert len(seventy) == 76 and seventy[:51] == fifty
+    side = json.loads((wide / "wide-log-75" / "ae1.json").read_text())
+    ev = json.loads((folder / "wide-log-75" / "wide16.json").read_text())
+    assert side["epoch"] == 74 and side["metrics"]["iou"] == ev["iou"] and ev["split"] == "val"  # best of 75
     minutes = sum(float(line.split(",")[7]) for line in fifty[11:]) / 60
     assert f"# {minutes:.1f} min more here" in doc
 
@@ -1049,13 +1056,25 @@ def test_the_every_size_ae1_agent_screen_comes_from_the_committed_records():
     assert_screen_in_doc(base | {"AE1 of every size, 75 epochs": (w / "sweep-val-75", w / "adapt-val-75")})
     assert_screen_in_doc(base | {"AE1 of every size, 50 epochs, `--log-scales`": (w / "sweep-val-log",
                                                                               w / "adapt-val-log")})
+    log75 = {"AE1 of every size, 75 epochs, `--log-scales`": (w / "sweep-val-log75", w / "adapt-val-log75")}
+    assert_screen_in_doc(base | log75)
+    _, vs_default = screen_rows({"every-size": (w / "sweep-val-log", w / "adapt-val-log"),
+                                 "75 epochs": (w / "sweep-val-log75", w / "adapt-val-log75")}, "every-size")
+    doc = (ROOT / "docs" / "grasp-aware.md").read_text()
+    assert all(r in doc for r in vs_default if r.startswith("| 75 epochs | ") and "RMST" not in r)
+    side75 = json.loads((w / "ae3-wlog75" / "ae3.json").read_text())  # on the resumed AE1 (its weights: its command)
+    assert side75["ae1_sha256"] == json.loads((w / "wide-log-75" / "ae1.json").read_text())["weights_sha256"]
+    e75 = json.loads((w / "ae3-wlog75" / "eval.json").read_text())
+    assert e75["split"] == "val" and f"IoU {e75['target_iou']:.3f} against" in doc
+    m75 = side75["metrics"]
+    assert f"within {m75['pose_error_mm']:.2f} mm and {m75['pose_error_deg']:.1f} deg" in doc.replace("\n  ", " ")
     more = json.loads((w / "grasps-wide2300" / "summary.json").read_text())
     assert (more["ungraspable_pairs"], more["all"]["pairs"], more["all"]["pairs_with_a_success"]) == (764, 1536, 1278)
     doc = (ROOT / "docs" / "grasp-aware.md").read_text()
     for seed in (0, 1):  # the same validation tasks as the default's screen
         pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
                  for d in (v6 / "adapt-B", w / "adapt-val", w / "adapt-val-g", w / "adapt-val-g2300",
-                           w / "adapt-val-75", w / "adapt-val-log")]
+                           w / "adapt-val-75", w / "adapt-val-log", w / "adapt-val-log75")]
         assert all(p == pairs[0] for p in pairs)
     grasps = json.loads((w / "grasps-wide" / "summary.json").read_text())
     counts = (grasps["ungraspable_pairs"], grasps["all"]["pairs"], grasps["all"]["pairs_with_a_success"])
