@@ -732,6 +732,13 @@ def test_the_class_ceiling_comes_from_the_committed_runs():
     assert (f"**{100 * big['class_head_accuracy']:.1f} %** at 12,000 parts "
             f"(probe {100 * big['probe_class_accuracy']:.1f} %") in doc
     assert max(paper["class_head_accuracy"], paper["probe_class_accuracy"]) < 0.5  # far below the goal, 0.90
+    fine = {v: json.loads((folder / v / "eval.json").read_text()) for v in ("fn100-4k-32", "fn100-12k-32")}
+    assert all(v["class_only"] for v in fine.values())
+    assert json.loads((folder / "fn100-12k-32" / "config.json").read_text())["data"].endswith("fn100-12k-32.h5")
+    big32 = fine["fn100-12k-32"]
+    assert (f"**{100 * big32['class_head_accuracy']:.1f} %** at 12,000 parts (probe "
+            f"{100 * big32['probe_class_accuracy']:.1f} %") in doc.replace("\n  ", " ")
+    assert big32["class_head_accuracy"] > big["class_head_accuracy"] + 0.1  # the finer grid holds more of the class
     fn = ROOT / "docs" / "data" / "ablation-ae1-fn100"
     assert ablation_table(fn, "ae1") in doc
     plain, cls = (json.loads((fn / v / "eval.json").read_text()) for v in ("strided-fw4", "strided-fw4-cls1"))
@@ -968,7 +975,7 @@ def test_the_log_scales_every_size_held_out_run_comes_from_the_committed_records
                                      (here, "pose", (9, 2), "-32.7 episodes [-46.3, -19.4]")))
     ae3, head = (json.loads((data / "eval-every-size" / f).read_text()) for f in ("ae3_test.json", "head_test.json"))
     default = json.loads((data / "eval-tuned-pose-6d" / "ae3_test.json").read_text())
-    assert f"IoU {ae3['target_iou']:.3f}\n  (the default: {default['target_iou']:.3f})" in doc
+    assert f"IoU {ae3['target_iou']:.3f} (`tuned-pose-6d`: {default['target_iou']:.3f})" in doc.replace("\n  ", " ")
     assert f"mass within {100 * ae3['target_mass_rel_error']:.1f} %" in doc
     assert f"AUC {head['head_auc']:.3f} against {head['raw_pose_auc']:.3f}" in doc and head["head_beats_raw_pose"]
     assert f"within {head['ae3_pose_mm']:.2f} mm and {head['ae3_pose_deg']:.1f} deg" in doc
@@ -1141,7 +1148,7 @@ def test_the_readme_table_of_the_default_weights_comes_from_their_records():
     own, fn = (json.loads((data / "ae1-wide" / "wide-log-50" / f"{s}.json").read_text())
                for s in ("targets16", "fn100"))
     readme = (ROOT / "README.md").read_text()
-    table = readme[readme.index("The default weights (`every-size`) on the same held-out parts"):]
+    table = readme[readme.index("The default weights (`every-size`) on held-out test parts"):]
     table = table[:table.index("\n\n", table.index("| model |"))]
     rows = {r.split(" | ")[0].strip("| "): r for r in table.splitlines() if r.startswith("| A")}
     assert f"| {own['accuracy']:.2%} | {own['iou']:.3f} |".replace("%", " %") in rows["AE1 (target), default parts"]
@@ -1156,3 +1163,23 @@ def test_the_readme_table_of_the_default_weights_comes_from_their_records():
             f"{ae3['pose_error_mm']:.2f} mm, {ae3['pose_error_deg']:.1f} deg (successful grasps: "
             f"{head['ae3_pose_mm']:.2f} mm, {head['ae3_pose_deg']:.1f} deg) |"
             ).replace("%", " %") in rows["AE3 (fusion)"]
+
+
+def test_the_readme_quick_table_is_the_quick_reports():
+    """README's Table I of `reproduce --scale quick` copies docs/reproduce-quick.md's, row by row (it had gone
+    stale once: a rerun changed the report and not the README)."""
+    report = (ROOT / "docs" / "reproduce-quick.md").read_text()
+    readme = (ROOT / "README.md").read_text()
+    quick = readme[readme.index("`docs/reproduce-quick.md` is the report of"):
+                   readme.index("The paper-size figures follow")]
+    theirs = {r.split(" | ")[0].strip("| "): r.split(" | ") for r in report.splitlines() if r.startswith("| AE")
+              or r.startswith("| RL agent")}
+    ours = {r.split(" | ")[0].strip("| "): r for r in quick.splitlines()
+            if r.startswith("| AE") or r.startswith("| RL")}
+    assert set(ours) == {"AE1", "AE2", "AE3", "RL agent"} <= set(theirs)
+    for model in ("AE1", "AE2", "AE3"):
+        accuracy, errors = theirs[model][2], theirs[model][3]
+        assert f"| {accuracy.replace('%', ' %')} |" in ours[model], model
+        assert errors.replace("end-to-end ", "") in ours[model].replace("end-to-end ", ""), model
+    value, low, high = re.findall(r"-?\d+\.\d", theirs["RL agent"][2])
+    assert f"{value} % (95 % CI {low} % to +{high} %)" in ours["RL agent"]

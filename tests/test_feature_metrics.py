@@ -223,7 +223,7 @@ def test_import_mesh_warns_about_a_part_outside_the_training_range(tmp_path: Pat
     trimesh.creation.box((116, 116, 116)).export(tmp_path / "big.stl")
     proc = run_cli("data", "import-mesh", "big.stl", "--units", "mm", "--out", "b.h5", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    lines = [ln for ln in proc.stderr.splitlines() if "outside what the shipped weights were trained on" in ln]
+    lines = [ln for ln in proc.stderr.splitlines() if f"outside what the {DEFAULT} weights were trained on" in ln]
     assert len(lines) == 1 and "size 116 mm (trained 34 to 110 mm)" in lines[0] and "mass" in lines[0]
     assert "--weights" not in lines[0]  # no shipped weights saw a part this large
     for edge in (100, 50):  # a FeatureNet-sized cube and a default-sized one: inside the default's range
@@ -283,7 +283,7 @@ def test_fit_rotations_span_every_part_size_that_fits_the_grid(tmp_path: Path) -
 
 
 @pytest.mark.parametrize("argv, weights, heavy", [
-    (["grasp", "--target", "box:0.115", "--pose", "0,0,0.02,0,1,0,0"], "the shipped weights", True),
+    (["grasp", "--target", "box:0.115", "--pose", "0,0,0.02,0,1,0,0"], f"the {DEFAULT} weights", True),
     (["explore", "--target", "box:0.115,0.05,0.05", "--budget", "1", "--out", "e"], f"the {DEFAULT} weights", False),
 ])
 def test_grasp_and_explore_warn_about_a_part_outside_the_training_range(argv: list[str], weights: str, heavy: bool,

@@ -154,7 +154,7 @@ def _import_mesh(args: argparse.Namespace) -> int:
     if args.out is None and args.append is None and args.binvox is None:
         raise InputError("say where the sample goes: --out NEW.h5, --append DATASET.h5 and/or --binvox F.binvox")
     part = import_mesh(args.mesh, args.units, args.grid, args.extent, args.density, args.friction, mass=args.mass)
-    warn_outside(part.physical, shipped_sidecar(), "the shipped weights", float(part.size.max()), DEFAULT)
+    warn_outside(part.physical, shipped_sidecar(), f"the {DEFAULT} weights", float(part.size.max()), DEFAULT)
     size = " x ".join(f"{s * 1000:.1f}" for s in part.size)
     mass, com, moments = part.physical[PHYS_MASS], part.physical[PHYS_COM], part.physical[PHYS_MOMENTS]
     print(f"{args.mesh}: {size} mm, mass {mass * 1000:.1f} g ({part.density:.0f} kg/m^3), {int(part.voxels.sum())} of "

@@ -32,7 +32,7 @@ def grasp(target: str, fingertip: str, pose: str, environment: str | None = None
     from ..weights import DEFAULT
 
     sample = resolve_target(target, units)
-    warn_outside(sample.physical, shipped_sidecar(), "the shipped weights", target_size(sample), DEFAULT)
+    warn_outside(sample.physical, shipped_sidecar(), f"the {DEFAULT} weights", target_size(sample), DEFAULT)
     tgt = SimTarget.from_sample(sample, name=sample.source)
     env = Environment.parse(environment) if environment is not None else Environment.from_vector(sample.environment)
     p = parse_pose(pose)
