@@ -741,6 +741,12 @@ def test_the_class_ceiling_comes_from_the_committed_runs():
     assert big32["class_head_accuracy"] > big["class_head_accuracy"] + 0.1  # the finer grid holds more of the class
     fn = ROOT / "docs" / "data" / "ablation-ae1-fn100"
     assert ablation_table(fn, "ae1") in doc
+    fn32 = ROOT / "docs" / "data" / "ablation-ae1-fn100-32"  # the class term at 32^3 on 12,000 parts
+    assert ablation_table(fn32, "ae1") in doc
+    at32 = json.loads((fn32 / "strided-fw4-cls1-32" / "eval.json").read_text())
+    assert json.loads((fn32 / "strided-fw4-cls1-32" / "config.json").read_text())["class_weight"] == 1
+    assert at32["probe_class_accuracy"] >= big32["probe_class_accuracy"] - 0.02  # at its data's ceiling
+    assert f"**The probe reads {100 * at32['probe_class_accuracy']:.1f} % of the 24 classes from z_T**" in doc
     plain, cls = (json.loads((fn / v / "eval.json").read_text()) for v in ("strided-fw4", "strided-fw4-cls1"))
     assert (f"**The class term brings the probe to {cls['probe_class_accuracy']:.3f}, the ceiling's "
             f"{ev['fn100-4k']['probe_class_accuracy']:.3f} on the same data**, against "
