@@ -1189,3 +1189,56 @@ def test_the_readme_quick_table_is_the_quick_reports():
         assert errors.replace("end-to-end ", "") in ours[model].replace("end-to-end ", ""), model
     value, low, high = re.findall(r"-?\d+\.\d", theirs["RL agent"][2])
     assert f"{value} % (95 % CI {low} % to +{high} %)" in ours["RL agent"]
+
+
+def test_the_pose_rows_screen_comes_from_the_committed_runs():
+    """docs/autoencoders.md, "AE2's round trip kept": the validation rows rebuilt from the committed runs, the
+    recipe-alone row is the shipped `every-size` bit for bit, each variant differs from it in the flags its row
+    names, the sidecar's round trip equals `evaluate ae2`'s, the held-out figures come from the test-split JSON
+    of the committed weights; docs/grasp-aware.md's agent screen is rebuilt against `every-size`'s records."""
+    from grammargrasp.report import ablation_table
+
+    folder = ROOT / "docs" / "data" / "ablation-pose-rows"
+    doc = (ROOT / "docs" / "autoencoders.md").read_text()
+    assert ablation_table(folder, "ae3-pose") in doc
+    shipped = json.loads((ROOT / "src" / "grammargrasp" / "weights" / "ae3-every-size.json").read_text())
+    assert json.loads((folder / "every-size" / "ae3.json").read_text())["weights_sha256"] == shipped["weights_sha256"]
+    base = json.loads((folder / "every-size" / "config.json").read_text())
+    manifest = json.loads((folder / "manifest.json").read_text())
+    for v in manifest["variants"]:
+        cfg = json.loads((folder / v["name"] / "config.json").read_text())
+        side = json.loads((folder / v["name"] / "ae3.json").read_text())
+        ev = json.loads((folder / v["name"] / "eval.json").read_text())
+        assert ev["split"] == "val" and ev["n_samples"] == 7000
+        assert side["metrics"]["random_pose_error_deg"] == pytest.approx(ev["pose_error_deg"], rel=1e-5)
+        changed = {k for k in cfg if cfg.get(k) != base.get(k)} - {"out", "threads"}
+        flags = {"--pose-rows": "pose_rows", "--pose-path-weight": "pose_path_weight", "--tune-pose": "tune_pose",
+                 "--pose-rows-weight": "pose_rows_weight", "--pose-steps": "pose_steps",
+                 "--fusion-hidden": "hidden"}
+        named = {flags[f] for f in v["flags"].split() if f.startswith("--")}
+        if cfg["tune_pose"] == "none":  # untuned: the round trip's weight is not used (the default 1 is recorded)
+            changed -= {"pose_path_weight"}
+        assert changed <= named | {"tune_pose"}, (v["name"], changed)
+        assert ("--tune-pose" in v["flags"]) == (cfg["tune_pose"] != "none")
+    w30 = folder / "rows-256-w30"
+    side = json.loads((w30 / "ae3.json").read_text())
+    assert side["weights_sha256"] == _sha256(w30 / "ae3.safetensors")
+    assert (side["training"]["pose_rows"], side["training"]["pose_path_weight"]) == (256, 30.0)
+    t, h = (json.loads((folder / "test-rows-256-w30" / f).read_text()) for f in ("ae2_test.json", "head_test.json"))
+    assert t["split"] == "test" and h["split"] == "test" and t["pose_error_deg"] < 3.0 and t["pose_error_mm"] < 3.0
+    flat = doc.replace("\n  ", " ")
+    assert f"**{t['pose_error_mm']:.2f} mm and {t['pose_error_deg']:.2f} deg**" in flat
+    assert f"test AUC {h['head_auc']:.3f} against the raw-pose classifier's {h['raw_pose_auc']:.3f}" in flat
+    assert f"within {h['ae3_pose_mm']:.2f} mm and {h['ae3_pose_deg']:.1f} deg" in flat
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    es_head = json.loads((ROOT / "docs" / "data" / "eval-every-size" / "head_test.json").read_text())
+    assert f"{t['pose_error_mm']:.2f} mm, {t['pose_error_deg']:.2f} deg" in readme
+    assert f"head AUC {h['head_auc']:.3f} against `every-size`'s {es_head['head_auc']:.3f}" in readme
+    w = ROOT / "docs" / "data" / "ae1-wide"
+    assert_screen_in_doc({"every-size": (w / "sweep-val-log", w / "adapt-val-log"),
+                          "`--pose-rows 256 --pose-path-weight 30`": (folder / "sweep-val-w30", folder / "adapt-val-w30")},
+                         "every-size")
+    for seed in (0, 1):  # the same validation tasks as every-size's screen
+        pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
+                 for d in (w / "adapt-val-log", folder / "adapt-val-w30")]
+        assert pairs[0] == pairs[1]

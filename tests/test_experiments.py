@@ -792,17 +792,70 @@ def test_target_rows_make_ae3_carry_targets_beyond_the_grasp_pairs_and_resume_bi
         AE3Config(data="t", fingertips="f", ae1="a", ae2="b", grasps="g", target_rows=-1)
 
 
+def test_pose_rows_keep_ae2s_round_trip_on_its_own_poses_and_resume_bit_identically(files, tmp_path):
+    """--pose-rows: the refit of AE2's pose path and, tuned, its round trip also ask back random poses of the
+    fingertip dataset (AE2's own training poses). Against the same recipe without them, AE2's round trip on
+    the fingertip dataset's held-out poses comes back closer; the term is logged, a resumed run gives the
+    same bytes, K = 0 leaves the recipe untouched, and --pose-steps 0 leaves the pose path as AE2 was trained."""
+    from safetensors.torch import load_file
+
+    from grammargrasp.train import AE3Config, train_ae3
+    from grammargrasp.train.data import load_fingertips, split_by_group
+    from grammargrasp.train.grasp import random_pose_metrics
+
+    kw = dict(data=str(files["targets"]), fingertips=str(files["fingertips"]), ae1=str(files["weights"]),
+              ae2=str(files["weights"]), grasps=str(files["grasps"]), latent=5, hidden=(12,), batch_size=16,
+              threads=1, pose_steps=300, bank=16, head_hidden=(8,), epochs=3, patience=3, tune_pose="path")
+    plain = train_ae3(AE3Config(out=str(tmp_path / "p"), **kw))
+    zero = train_ae3(AE3Config(out=str(tmp_path / "z"), pose_rows=0, **kw))
+    a, z = load_file(plain.checkpoint), load_file(zero.checkpoint)
+    assert all(torch.equal(a[k], z[k]) for k in a)
+    full = train_ae3(AE3Config(out=str(tmp_path / "a"), pose_rows=64, **kw))
+    train_ae3(AE3Config(out=str(tmp_path / "b"), pose_rows=64, **{**kw, "epochs": 2}))
+    resumed = train_ae3(AE3Config(out=str(tmp_path / "b"), pose_rows=64, **kw), resume=True)
+    f, r = load_file(full.checkpoint), load_file(resumed.checkpoint)
+    assert f.keys() == r.keys() and all(torch.equal(f[k], r[k]) for k in f)
+    assert "val_pose_rows" in (tmp_path / "a" / "log.csv").read_text()
+
+    tips = load_fingertips(files["fingertips"])
+    held = tips.pose[torch.from_numpy(split_by_group(tips.design_index, 0.1, 0.1, 0, "designs")["test"])]
+
+    def deg(checkpoint) -> float:
+        g, _ = ckpt.load_grammarizer(checkpoint)
+        return random_pose_metrics(g.ae2, held)["random_pose_error_deg"]
+
+    assert deg(full.checkpoint) < deg(plain.checkpoint)
+    side = json.loads(full.checkpoint.with_suffix(".json").read_text())
+    assert side["training"]["pose_rows"] == 64 and "random_pose_error_deg" in side["metrics"]
+
+    kept = train_ae3(AE3Config(out=str(tmp_path / "k"), **{**kw, "pose_steps": 0, "tune_pose": "none",
+                                                            "epochs": 1}))
+    g0, _ = ckpt.load_grammarizer(files["weights"])
+    g1, _ = ckpt.load_grammarizer(kept.checkpoint)
+    for name, t in g1.ae2.state_dict().items():
+        assert torch.equal(t, g0.ae2.state_dict()[name]), name  # nothing of AE2 moved, its scales included
+    with pytest.raises(ValueError, match="grasps"):
+        AE3Config(data="t", fingertips="f", ae1="a", ae2="b", pose_rows=8)
+    with pytest.raises(ValueError, match=">= 0"):
+        AE3Config(data="t", fingertips="f", ae1="a", ae2="b", grasps="g", pose_rows=-1)
+
+
 def test_train_ae3_cli_passes_target_rows_and_fusion_widths_through(files, tmp_path):
     from conftest import run_cli
 
     proc = run_cli("train", "ae3", "--data", str(files["targets"]), "--fingertips", str(files["fingertips"]),
                    "--ae1", str(files["weights"]), "--ae2", str(files["weights"]), "--grasps", str(files["grasps"]),
                    "--epochs", "1", "--batch-size", "16", "--latent", "5", "--threads", "1", "--target-rows", "8",
-                   "--target-weight", "2", "--fusion-hidden", "16,8", "--out", str(tmp_path / "r"))
+                   "--target-weight", "2", "--fusion-hidden", "16,8", "--pose-rows", "4", "--pose-steps", "7",
+                   "--out", str(tmp_path / "r"))
     assert proc.returncode == 0, proc.stderr
     g, side = ckpt.load_grammarizer(tmp_path / "r")
     assert tuple(g.ae3.config.hidden) == (16, 8)
     assert (side["training"]["target_rows"], side["training"]["target_weight"]) == (8, 2.0)
+    assert (side["training"]["pose_rows"], side["pose_path_steps"]) == (4, 7)
+    proc = run_cli("train", "ae1", "--data", str(files["targets"]), "--pose-rows", "4", "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2 and "give them to train ae3 --grasps" in proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 def test_evaluate_head_reports_both_aucs(files, tmp_path):

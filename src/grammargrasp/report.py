@@ -117,6 +117,14 @@ def _ae3_cells(ev: dict) -> str:
             f"| {ev['sidecar_pose_error_mm']:.2f} mm, {ev['sidecar_pose_error_deg']:.1f} deg")
 
 
+def _ae3_pose_cells(ev: dict) -> str:
+    """AE2 inside a grasp-aware checkpoint (`evaluate ae2 --checkpoint RUN`: the fingertip dataset's random
+    poses), then the sidecar's grasp figures (``sidecar_*``, as in :func:`_ae3_cells`)."""
+    return (f"{ev['iou']:.3f} | {ev['pose_error_mm']:.2f} mm, {ev['pose_error_deg']:.2f} deg "
+            f"({ev['pose_error_mm_median']:.2f}, {ev['pose_error_deg_median']:.2f}) | {ev['sidecar_head_auc']:.3f} "
+            f"| {ev['sidecar_pose_error_mm']:.2f} mm, {ev['sidecar_pose_error_deg']:.1f} deg")
+
+
 def _class_cells(ev: dict) -> str:
     """A classifier of ``train ae1 --class-only``: its head's accuracy on the validation split (the sidecar's,
     ``sidecar_*``) and on the test split, the linear probe of its z_T (test, then its own training latents)
@@ -131,6 +139,8 @@ ABLATION_COLUMNS = {
     "ae2": (("test IoU", "position error (median)", "rotation error (median)"), _ae2_cells),
     "ae3": (("target IoU", "feature IoU", "mass / COM error", "latent accuracy", "fingertip IoU",
              "pose error, random poses", "head AUC", "pose error, successful grasps"), _ae3_cells),
+    "ae3-pose": (("AE2 IoU", "AE2 pose error, random poses (median)", "head AUC", "pose error, successful grasps"),
+                 _ae3_pose_cells),
     "classes": (("head accuracy, validation", "head accuracy, test", "probe accuracy, test (train)",
                  "constant guess"), _class_cells),
 }
@@ -154,14 +164,15 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
     root = Path(folder)
     manifest = json.loads((root / "manifest.json").read_text())
     names, cells = ABLATION_COLUMNS[kind]
-    model = "ae1" if kind == "classes" else kind  # what `train` wrote: a class-only AE1 for "classes"
+    model = {"classes": "ae1", "ae3-pose": "ae3"}.get(kind, kind)  # what `train` wrote (a class-only AE1 for
+    # "classes"; "ae3-pose": a grasp-aware AE3 whose eval.json is its AE2's, `evaluate ae2 --checkpoint`)
     rows = ["| variant | flags | best epoch / run | training, min | " + " | ".join(names) + " |",
             "| --- | --- | --- | --- | " + " | ".join("---" for _ in names) + " |"]
     for v in manifest["variants"]:
         d = root / v["name"]
         run = root / v["run"] if "run" in v else d
         ev = json.loads((d / "eval.json").read_text())
-        if kind in ("ae3", "classes"):  # ae3: the grasp figures the training scored on its validation candidates
+        if kind in ("ae3", "ae3-pose", "classes"):  # ae3: the grasp figures the training scored on its validation candidates
             ev |= {f"sidecar_{k}": v for k, v in json.loads((run / f"{model}.json").read_text())["metrics"].items()}
         with open(run / "log.csv", newline="") as f:
             log_rows = list(csv.DictReader(f))

@@ -9,7 +9,7 @@ from .argtypes import positive_int
 
 _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_error_deg", "latent_accuracy",
             "head_auc", "masked_fingertip_mse", "masked_fingertip_pose_mse",
-            "target_iou", "fingertip_iou", "class_head_accuracy")
+            "target_iou", "fingertip_iou", "class_head_accuracy", "random_pose_error_deg")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -57,6 +57,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "so z_C carries any part, not only the grasp pairs' (default 0, none; docs/autoencoders.md)")
     p.add_argument("--target-weight", type=float, default=1.0,
                    help="weight of the --target-rows term (default 1)")
+    p.add_argument("--pose-rows", type=int, default=0, metavar="K",
+                   help="K poses a step of the fingertip dataset's own (the random poses AE2 was trained on) "
+                   "beside the grasp poses, in AE2's pose-path refit and, with --tune-pose, in its round trip: AE2 "
+                   "keeps its pose round trip on any pose while it learns the grasps' (ae3 --grasps; default 0, "
+                   "none; docs/autoencoders.md)")
+    p.add_argument("--pose-rows-weight", type=float, metavar="W",
+                   help="weight of the --pose-rows term while the pose path is tuned (default: --pose-path-weight's)")
+    p.add_argument("--pose-steps", type=int, default=3000, metavar="N",
+                   help="Adam steps of the refit of AE2's pose path to the grasp poses, before AE3 (ae3 --grasps; "
+                   "default 3000)")
     p.add_argument("--fusion-hidden", metavar="W1,W2,...",
                    help="AE3's encoder MLP widths, mirrored by its decoder (ae3; default 128,128)")
     p.add_argument("--channels", metavar="C1,C2,C3",
@@ -160,6 +170,9 @@ def run(args: argparse.Namespace) -> int:
     if args.model != "ae3" and (args.target_rows or args.target_weight != 1.0):
         raise InputError("--target-rows and --target-weight shape AE3's grasp-aware training: give them to "
                          "train ae3 --grasps")
+    if args.model != "ae3" and (args.pose_rows or args.pose_steps != 3000 or args.pose_rows_weight is not None):
+        raise InputError("--pose-rows, --pose-rows-weight and --pose-steps shape AE2's pose path inside AE3's grasp-aware training: "
+                         "give them to train ae3 --grasps")
     if args.model != "ae3" and args.fusion_hidden:
         raise InputError("--fusion-hidden sets AE3's MLP: give it to train ae3 (--channels shapes AE1 and AE2)")
     if args.model != "ae1" and args.class_only:
@@ -187,6 +200,8 @@ def run(args: argparse.Namespace) -> int:
                                 tune_pose=args.tune_pose, pose_path_weight=args.pose_path_weight,
                                 mask_schedule=_schedule(args), mask_weight=args.mask_weight,
                                 target_rows=args.target_rows, target_weight=args.target_weight,
+                                pose_rows=args.pose_rows, pose_steps=args.pose_steps,
+                                pose_rows_weight=args.pose_rows_weight,
                                 **({"hidden": _widths(args.fusion_hidden)} if args.fusion_hidden else {}),
                                 **common), train_ae3
     except ValueError as exc:

@@ -202,6 +202,14 @@ class AE3Config(TrainConfig):
     carry any part. 0: none (the shipped recipes)."""
     target_weight: float = 1.0
     """Weight of the ``target_rows`` term (their z_T slots' standardised squared error)."""
+    pose_rows: int = 0
+    """Grasp-aware only (train/grasp.py): poses of the fingertip dataset's own split (the random poses AE2
+    was trained on) added to every step of AE2's pose-path refit and, with ``tune_pose``, to every batch's
+    pose round trip (weighted as it is, ``pose_path_weight``): AE2 keeps its round trip on any pose while
+    it learns the grasp poses. 0: none (the shipped recipes)."""
+    pose_rows_weight: float | None = None
+    """Weight of the ``pose_rows`` term while the pose path is tuned; None: ``pose_path_weight``, the
+    candidates' round trip's. (In the refit both terms weigh 1.)"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -218,6 +226,11 @@ class AE3Config(TrainConfig):
                              "random pairing already draws every target")
         if self.pose_path_weight < 0:
             raise ValueError("pose_path_weight (--pose-path-weight) must be >= 0")
+        if self.pose_rows < 0 or (self.pose_rows_weight is not None and self.pose_rows_weight < 0):
+            raise ValueError("pose_rows (--pose-rows) and pose_rows_weight (--pose-rows-weight) must be >= 0")
+        if self.pose_rows and not self.grasps:
+            raise ValueError("--pose-rows keeps AE2's round trip while its pose path learns the grasp poses: "
+                             "give grasps (--grasps)")
         if self.mask_schedule is not None:
             from .mask import check_schedule
 

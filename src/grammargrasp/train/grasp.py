@@ -118,8 +118,15 @@ def check_grasps(g: GraspArrays, cfg: AE3Config, targets: TargetArrays, tips: Fi
             raise InputError(f"{g.path}: no successful grasp in the {split} split: make more pairs")
 
 
-def _fit_pose_path(ae2, poses: torch.Tensor, steps: int, batch: int, generator: torch.Generator) -> dict:
-    """Refit AE2's pose encoder and decoder to ``poses`` (N, 7) in place; -> the final mean pose loss."""
+def _fit_pose_path(ae2, poses: torch.Tensor, steps: int, batch: int, generator: torch.Generator,
+                   keep: torch.Tensor | None = None, keep_rows: int = 0) -> dict:
+    """Refit AE2's pose encoder and decoder to ``poses`` (N, 7) in place; -> the final mean pose loss.
+
+    ``keep`` (M, 7), ``keep_rows`` > 0: every step also asks back ``keep_rows`` of these poses (AE2's own
+    training poses), their mean loss added with the same weight (``AE3Config.pose_rows``). With ``steps``
+    0 the pose path is left as AE2 was trained, its position standardisation included."""
+    if steps == 0:
+        return {"pose_path_steps": 0, "pose_path_final_loss": None}
     mean, std = standardiser(poses[:, :3])
     ae2.set_normalisation(mean, std)
     params = [*ae2.pose_encoder.parameters(), *ae2.pose_decoder.parameters()]
@@ -131,9 +138,9 @@ def _fit_pose_path(ae2, poses: torch.Tensor, steps: int, batch: int, generator: 
     last = float("nan")
     for _ in range(steps):
         rows = torch.randint(0, len(poses), (batch,), generator=generator)
-        p = poses[rows]
-        raw = ae2.pose_decoder(ae2.pose_encoder(ae2.pose_features(p)))
-        loss = pose_loss(raw, ae2.normalise_pose(p), ae2.config.rotation)
+        loss = _round_trip(ae2, poses[rows])
+        if keep is not None and keep_rows:
+            loss = loss + _round_trip(ae2, keep[torch.randint(0, len(keep), (keep_rows,), generator=generator)])
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -141,6 +148,20 @@ def _fit_pose_path(ae2, poses: torch.Tensor, steps: int, batch: int, generator: 
         last = float(loss.detach())
     ae2.eval().requires_grad_(False)
     return {"pose_path_steps": steps, "pose_path_final_loss": last}
+
+
+def _round_trip(ae2, p: torch.Tensor) -> torch.Tensor:
+    """AE2's pose round trip loss on SI poses ``p`` (B, 7): encoder, decoder, against the standardised pose."""
+    dev = next(ae2.pose_encoder.parameters()).device
+    p = p.to(dev)
+    raw = ae2.pose_decoder(ae2.pose_encoder(ae2.pose_features(p)))
+    return pose_loss(raw, ae2.normalise_pose(p), ae2.config.rotation)
+
+
+def _fingertip_poses(tips: FingertipArrays, cfg: AE3Config) -> dict[str, torch.Tensor]:
+    """The fingertip dataset's poses of the training and the validation split (split by design, as AE2's)."""
+    rows = split_by_group(tips.design_index, cfg.val_fraction, cfg.test_fraction, cfg.split_seed, "designs")
+    return {split: tips.pose[torch.from_numpy(rows[split])] for split in ("train", "val")}
 
 
 @torch.no_grad()
@@ -256,9 +277,13 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     g = load_grasps(cfg.grasps)
     check_grasps(g, cfg, targets, tips)
     tr, va = torch.from_numpy(g.rows("train")), torch.from_numpy(g.rows("val"))
-    pose_info = _fit_pose_path(ae2, g.pose[tr], cfg.pose_steps, 1024, g_init)
-    log.info("AE2 pose path refitted on %d training grasp poses (loss %.5f)", len(tr),
-             pose_info["pose_path_final_loss"])
+    tip_poses = _fingertip_poses(tips, cfg) if cfg.pose_rows else None
+    pose_info = _fit_pose_path(ae2, g.pose[tr], cfg.pose_steps, 1024, g_init,
+                               None if tip_poses is None else tip_poses["train"], cfg.pose_rows)
+    if cfg.pose_steps:
+        log.info("AE2 pose path refitted on %d training grasp poses%s (loss %.5f)", len(tr),
+                 f" and {cfg.pose_rows} of {len(tip_poses['train'])} fingertip poses a step" if tip_poses else "",
+                 pose_info["pose_path_final_loss"])
 
     tune = cfg.tune_pose != "none"
     z_gt = frozen_encodings(ae1, ae2, g, targets, tips, live_pose=tune)
@@ -336,12 +361,21 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
             extra["pose_path"] = pose_loss(ae2.pose_decoder(zgt[:, m_t + k_g:]), ae2.normalise_pose(p_all),
                                            ae2.config.rotation)
             total = total + cfg.pose_path_weight * extra["pose_path"]
+            if tip_poses is not None:  # and on AE2's own poses, from a generator of the batch's rows of its own
+                g_pose = torch.Generator().manual_seed(int(rows.sum()) * 1_000_033 + len(rows) + 7)
+                keep = tip_poses["train" if ae3.training else "val"]
+                extra["pose_rows"] = _round_trip(ae2, keep[torch.randint(0, len(keep), (cfg.pose_rows,),
+                                                                          generator=g_pose)])
+                w = cfg.pose_path_weight if cfg.pose_rows_weight is None else cfg.pose_rows_weight
+                total = total + w * extra["pose_rows"]
         return total, {**parts, "head": l_head, "quality": l_qual, **extra}
+
+    val_tip_poses = (tip_poses or _fingertip_poses(tips, cfg))["val"]
 
     @torch.no_grad()
     def metrics(m: Grammarizer) -> dict:
         zg = (lambda r: z_gt(r, m.ae2)) if tune else z_gt  # the model's own pose encoder when it was trained
-        out = grasp_metrics(m, zg, g, va)
+        out = grasp_metrics(m, zg, g, va) | random_pose_metrics(m.ae2, val_tip_poses)
         if cfg.mask_schedule is not None:
             out |= masked_metrics(m, zg, g, va)
         return out
@@ -376,6 +410,20 @@ def grasp_metrics(m: Grammarizer, z_gt, g: GraspArrays, rows: torch.Tensor) -> d
             "quality_mae": float((q_hat - g.quality[rows]).abs().mean()),
             "pose_error_mm": float(mm.median()), "pose_error_deg": float(deg.median()),
             "latent_mse": float(zn_err), "candidates": int(len(rows)), "positives": int(pos.sum())}
+
+
+@torch.no_grad()
+def random_pose_metrics(ae2, poses: torch.Tensor) -> dict:
+    """AE2's own pose round trip (encoder, decoder, no AE3) on ``poses`` (N, 7), the fingertip dataset's
+    random poses: mean and median errors, as ``evaluate ae2`` reports them."""
+    from ..metrics import pose_errors
+
+    dev = next(ae2.pose_encoder.parameters()).device
+    hat = torch.cat([ae2.pose_from_raw(ae2.pose_decoder(ae2.pose_encoder(ae2.pose_features(poses[i:i + 4096].to(dev)))))
+                     .cpu() for i in range(0, len(poses), 4096)])
+    mm, deg = pose_errors(hat.double(), poses)
+    return {"random_pose_error_mm": float(mm.mean()), "random_pose_error_deg": float(deg.mean()),
+            "random_pose_error_mm_median": float(mm.median()), "random_pose_error_deg_median": float(deg.median())}
 
 
 @torch.no_grad()
