@@ -1235,9 +1235,9 @@ def test_the_pose_rows_screen_comes_from_the_committed_runs():
     assert f"{t['pose_error_mm']:.2f} mm, {t['pose_error_deg']:.2f} deg" in readme
     assert f"head AUC {h['head_auc']:.3f} against `every-size`'s {es_head['head_auc']:.3f}" in readme
     w = ROOT / "docs" / "data" / "ae1-wide"
+    kept = "`--pose-rows 256 --pose-path-weight 30`"
     assert_screen_in_doc({"every-size": (w / "sweep-val-log", w / "adapt-val-log"),
-                          "`--pose-rows 256 --pose-path-weight 30`": (folder / "sweep-val-w30", folder / "adapt-val-w30")},
-                         "every-size")
+                          kept: (folder / "sweep-val-w30", folder / "adapt-val-w30")}, "every-size")
     for seed in (0, 1):  # the same validation tasks as every-size's screen
         pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
                  for d in (w / "adapt-val-log", folder / "adapt-val-w30")]

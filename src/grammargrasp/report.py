@@ -172,7 +172,8 @@ def ablation_table(folder: str | Path, kind: str = "ae1") -> str:
         d = root / v["name"]
         run = root / v["run"] if "run" in v else d
         ev = json.loads((d / "eval.json").read_text())
-        if kind in ("ae3", "ae3-pose", "classes"):  # ae3: the grasp figures the training scored on its validation candidates
+        if kind in ("ae3", "ae3-pose", "classes"):  # ae3: the grasp figures the training scored on its
+            # validation candidates
             ev |= {f"sidecar_{k}": v for k, v in json.loads((run / f"{model}.json").read_text())["metrics"].items()}
         with open(run / "log.csv", newline="") as f:
             log_rows = list(csv.DictReader(f))

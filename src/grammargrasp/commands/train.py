@@ -171,8 +171,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--target-rows and --target-weight shape AE3's grasp-aware training: give them to "
                          "train ae3 --grasps")
     if args.model != "ae3" and (args.pose_rows or args.pose_steps != 3000 or args.pose_rows_weight is not None):
-        raise InputError("--pose-rows, --pose-rows-weight and --pose-steps shape AE2's pose path inside AE3's grasp-aware training: "
-                         "give them to train ae3 --grasps")
+        raise InputError("--pose-rows, --pose-rows-weight and --pose-steps shape AE2's pose path inside AE3's "
+                         "grasp-aware training: give them to train ae3 --grasps")
     if args.model != "ae3" and args.fusion_hidden:
         raise InputError("--fusion-hidden sets AE3's MLP: give it to train ae3 (--channels shapes AE1 and AE2)")
     if args.model != "ae1" and args.class_only:
