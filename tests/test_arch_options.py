@@ -380,6 +380,43 @@ def test_a_log_scales_ae1_trains_reloads_decodes_positive_masses_and_feeds_ae3(d
     assert math.isfinite(r3.metrics["target_mass_rel_error"]) and len(tr.physical)
 
 
+def test_the_fusion_skip_is_a_linear_path_beside_each_mlp_and_absent_by_default() -> None:
+    from grammargrasp.models import FusionAE, FusionAEConfig
+
+    plain = FusionAE(FusionAEConfig(target_latent=6, fingertip_latent=8, latent=5, hidden=(12,)))
+    assert not any("skip" in k for k in plain.state_dict())
+    ae = FusionAE(FusionAEConfig(target_latent=6, fingertip_latent=8, latent=5, hidden=(12,), skip=True))
+    assert {k for k in ae.state_dict() if "skip" in k} == {"encoder_skip.weight", "decoder_skip.weight"}
+    assert [k for k in ae.state_dict() if "skip" not in k] == list(plain.state_dict())  # the rest unchanged
+    z = torch.randn(4, 14, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        for mlp in (ae.encoder, ae.decoder):  # with the MLPs' outputs zeroed only the linear paths are left
+            last = [m for m in mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+            last.weight.zero_()
+            last.bias.zero_()
+        torch.testing.assert_close(ae.encode(z), ae.encoder_skip(ae.normalise(z)))
+        back = ae.decoder_skip(ae.encoder_skip(ae.normalise(z)))
+        torch.testing.assert_close(ae.decode_normalised(ae.encode(z)), back)
+
+
+def test_a_fusion_skip_ae3_trains_reloads_and_scores(data: dict[str, Path], tmp_path: Path) -> None:
+    r1 = train_ae1(AE1Config(data=str(data["targets"]), out=str(tmp_path / "t"), epochs=1, latent=6,
+                             test_fraction=0.2, **TINY))
+    r2 = train_ae2(AE2Config(data=str(data["fingertips"]), out=str(tmp_path / "f"), epochs=1, latent=8, pose_latent=3,
+                             **TINY))
+    args = _parser().parse_args(["train", "ae3", "--data", str(data["targets"]), "--fingertips",
+                                 str(data["fingertips"]), "--ae1", str(r1.checkpoint), "--ae2", str(r2.checkpoint),
+                                 "--epochs", "2", "--batch-size", "8", "--latent", "4", "--threads", "1",
+                                 "--fusion-skip", "--out", str(tmp_path / "c")])
+    assert args.func(args) == 0
+    model, side = ckpt.load_model(tmp_path / "c" / "ae3.safetensors", "ae3")
+    assert model.ae3.config.skip and side["training"]["skip"] is True
+    assert not torch.equal(model.ae3.encoder_skip.weight, torch.zeros_like(model.ae3.encoder_skip.weight))
+    m = evaluate_checkpoint("ae3", tmp_path / "c" / "ae3.safetensors", data["targets"], data["fingertips"],
+                            split="val")
+    assert 0 <= m["latent_accuracy"] <= 1 and 0 <= m["linear_latent_accuracy"] <= 1
+
+
 def test_log_scales_refuse_a_set_with_a_mass_that_has_no_logarithm(tmp_path: Path) -> None:
     import h5py
 
@@ -407,7 +444,8 @@ def _parser() -> argparse.ArgumentParser:
                                                                                "train ae1"),
     (["train", "ae1", "--data", "t.h5", "--class-only", "--class-weight", "1"], "trains the class alone"),
     (["train", "ae1", "--data", "t.h5", "--target-rows", "64"], "give them to train ae3 --grasps"),
-    (["train", "ae2", "--data", "f.h5", "--fusion-hidden", "64,64"], "give it to train ae3"),
+    (["train", "ae2", "--data", "f.h5", "--fusion-hidden", "64,64"], "give them to train ae3"),
+    (["train", "ae1", "--data", "t.h5", "--fusion-skip"], "give them to train ae3"),
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--fusion-hidden", "64,x"], "positive layer widths"),
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--target-rows", "64"], "give grasps"),
     (["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--grasps", "g.h5", "--target-rows", "-1"], ">= 0"),

@@ -1242,3 +1242,66 @@ def test_the_pose_rows_screen_comes_from_the_committed_runs():
         pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
                  for d in (w / "adapt-val-log", folder / "adapt-val-w30")]
         assert pairs[0] == pairs[1]
+
+
+def test_the_linear_code_table_comes_from_the_committed_evaluations():
+    """docs/autoencoders.md, "What holds AE3's latent accuracy": the validation table rebuilt from the records;
+    each trained row's config differs from the shipped recipe it names in its flags only; the fidelity record's
+    weights are the ones scored, and its held-out figures (test split, default and FeatureNet-style parts) come
+    from its test JSON, beside AE1's own IoU on the same parts."""
+    from grammargrasp.report import linear_bound_table
+
+    folder = ROOT / "docs" / "data" / "ae3-linear"
+    doc = (ROOT / "docs" / "autoencoders.md").read_text()
+    assert linear_bound_table(folder) in doc
+    manifest = json.loads((folder / "manifest.json").read_text())
+    for r in manifest["rows"]:
+        ev = json.loads((folder / r["name"] / "val.json").read_text())
+        assert ev["split"] == "val" and ev["n_pairs"] == 14018 and ev["linear_fit_pairs"] == 20000
+        if (folder / r["name"] / "config.json").exists():
+            cfg = json.loads((folder / r["name"] / "config.json").read_text())
+            side = json.loads((folder / r["name"] / "ae3.json").read_text())
+            assert (cfg["latent"] or 32, side["architecture"]["ae3"]["latent"]) == (r["width"], r["width"])
+            assert side["architecture"]["ae3"].get("skip", False) == ("--fusion-skip" in r["label"])
+            assert bool(cfg["grasps"]) == r["name"].startswith("grasp-")
+    skip = folder / "random-64-skip"
+    side = json.loads((skip / "ae3.json").read_text())
+    assert side["weights_sha256"] == _sha256(skip / "ae3.safetensors") and side["training"]["skip"]
+    t, f = (json.loads((skip / n).read_text()) for n in ("test.json", "test-fn100.json"))
+    own, fn = (json.loads((ROOT / "docs" / "data" / "ae1-wide" / "wide-log-50" / f"{s}.json").read_text())
+               for s in ("targets16", "fn100"))
+    assert t["split"] == f["split"] == "test" and t["latent_accuracy"] >= 0.95 and f["latent_accuracy"] >= 0.95
+    assert max(t["pose_error_mm"], f["pose_error_mm"]) <= 5 and max(t["pose_error_deg"], f["pose_error_deg"]) <= 5
+    assert f["target_iou"] >= 0.85 and abs(t["target_iou"] - own["iou"]) < 0.001  # AE3 keeps what AE1 brings
+    flat = " ".join(doc.split())
+    assert f"latent accuracy is **{t['latent_accuracy']:.3f}**" in flat
+    assert f"within **{t['pose_error_mm']:.2f} mm and {t['pose_error_deg']:.2f} deg**" in flat
+    assert f"IoU {t['target_iou']:.4f}" in flat and f"AE1 alone scores {own['iou']:.4f}" in flat
+    assert (f"latent accuracy **{f['latent_accuracy']:.3f}**, target IoU **{f['target_iou']:.3f}** "
+            f"(AE1 alone {fn['iou']:.3f})") in flat
+    assert f"pose **{f['pose_error_mm']:.2f} mm and {f['pose_error_deg']:.2f} deg**" in flat
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert (f"latent accuracy {100 * t['latent_accuracy']:.1f} %, pose {t['pose_error_mm']:.2f} mm and "
+            f"{t['pose_error_deg']:.2f} deg, target IoU {t['target_iou']:.4f} end to end. AE1 alone scores "
+            f"{own['iou']:.4f}") in readme
+    assert (f"{100 * f['latent_accuracy']:.1f} %, IoU {f['target_iou']:.3f}, {f['pose_error_mm']:.2f} mm and "
+            f"{f['pose_error_deg']:.2f} deg") in readme
+
+
+def test_the_linear_path_agent_screen_comes_from_the_committed_records():
+    """docs/grasp-aware.md, "A linear path and a 64-number z_C": the validation sweep and both adapt sets against
+    `every-size`'s committed ones, on the same tasks."""
+    w, a = ROOT / "docs" / "data" / "ae1-wide", ROOT / "docs" / "data" / "ae3-linear"
+    assert_screen_in_doc({"every-size": (w / "sweep-val-log", w / "adapt-val-log"),
+                          "`--fusion-skip --latent 64 --target-rows 256`": (a / "sweep-val-skip64r",
+                                                                            a / "adapt-val-skip64r")}, "every-size")
+    for seed in (0, 1):
+        pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
+                 for d in (w / "adapt-val-log", a / "adapt-val-skip64r")]
+        assert pairs[0] == pairs[1]
+    side = json.loads((a / "grasp-skip-64-rows" / "ae3.json").read_text())
+    assert side["architecture"]["ae3"]["skip"] and side["architecture"]["ae3"]["latent"] == 64
+    doc = " ".join((ROOT / "docs" / "grasp-aware.md").read_text().split())
+    m = side["metrics"]
+    assert f"within {m['pose_error_mm']:.2f} mm and {m['pose_error_deg']:.1f} deg" in doc
+    assert f"head AUC of {m['head_auc']:.3f}" in doc

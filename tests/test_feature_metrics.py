@@ -126,6 +126,35 @@ def test_evaluate_ae3_reports_end_to_end_feature_metrics(runs: dict) -> None:
     assert a == m  # same checkpoint, data and split -> the same figures
 
 
+def test_a_linear_code_as_wide_as_the_data_s_rank_is_exact_and_a_narrower_one_is_not() -> None:
+    """The linear bound beside AE3's latent accuracy: z_GT that spans 5 dimensions of 12 (plus an offset)
+    comes back exactly from 5 principal components, not from 3; 5 components hold all the variance."""
+    from grammargrasp.metrics import linear_code_bound
+
+    g = torch.Generator().manual_seed(0)
+    basis = torch.randn(5, 12, generator=g, dtype=torch.float64)
+    make = lambda n: (torch.randn(n, 5, generator=g, dtype=torch.float64) @ basis + 3.0).float()  # noqa: E731
+    train, held = make(400), make(100)
+    mean, std = train.mean(0), train.std(0)
+    exact = linear_code_bound(train, held, mean, std, 5, sizes=(3, 5, 12))
+    assert exact["linear_latent_accuracy"] == pytest.approx(1.0) and exact["linear_latent_mse"] < 1e-9
+    assert exact["z_gt_components_99"] == 5 and exact["z_gt_components_999"] == 5
+    assert exact["linear_latent_accuracy_by_size"]["3"] < 0.9 and exact["linear_latent_accuracy_by_size"]["12"] == 1.0
+    narrow = linear_code_bound(train, held, mean, std, 3)
+    assert narrow["linear_latent_mse"] > 0.01 and narrow["linear_latent_accuracy"] < exact["linear_latent_accuracy"]
+
+
+def test_evaluate_ae3_reports_the_linear_code_of_its_width(runs: dict) -> None:
+    from grammargrasp.checkpoint import load_grammarizer
+
+    m = evaluate_checkpoint("ae3", runs["ae3"], runs["targets"], runs["fingertips"], split="val")
+    gz, _ = load_grammarizer(runs["ae3"])
+    width = gz.ae3.config.target_latent + gz.ae3.config.fingertip_latent
+    assert 0 < m["linear_latent_accuracy"] <= 1 and 1 <= m["z_gt_components_99"] <= m["z_gt_components_999"] <= width
+    assert m["linear_fit_pairs"] <= 20_000 and "linear_latent_accuracy" not in evaluate_checkpoint(
+        "ae3", runs["ae3"], runs["targets"], runs["fingertips"], split="all")
+
+
 @pytest.mark.parametrize("kind", ["ae1", "ae2", "ae3"])
 def test_evaluate_takes_each_models_run_folder(kind: str, runs: dict) -> None:
     """`reproduce` passes run folders: AE2's folder has no ae1.json, which evaluate once looked for."""

@@ -302,6 +302,47 @@ def _probe(encode, labels: np.ndarray | None, train: np.ndarray, test: np.ndarra
     return {f"{prefix}{k}": v for k, v in r.items()}
 
 
+LINEAR_CODE_FIT_ROWS = 20_000
+"""Training pairs the linear code of :func:`linear_code_bound` is fitted on (the first of the seeded pairs)."""
+
+
+@torch.no_grad()
+def linear_code_bound(train_z: torch.Tensor, z: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, size: int,
+                      sizes: tuple[int, ...] = (16, 32, 48, 64)) -> dict:
+    """What a linear code of z_GT keeps, beside AE3's: principal components of the standardised z_GT of
+    training pairs (``train_z``, AE3's own ``mean``/``std``), the held-out ``z`` projected on the first k
+    and back, scored as :func:`evaluate_ae3` scores AE3 (the latent accuracy within tolerance, the
+    standardised squared error). ``size``: AE3's m_C (the flat keys); ``sizes``: more k, by size. Also how
+    many components hold 99 % and 99.9 % of the training variance."""
+    a = ((train_z - mean) / std).double()
+    b = ((z - mean) / std).double()
+    centre = a.mean(0)
+    _, sv, vt = torch.linalg.svd(a - centre, full_matrices=False)
+    share = (sv.square() / sv.square().sum()).cumsum(0)
+
+    def code(k: int) -> tuple[float, float]:
+        v = vt[:k].T
+        back = (b - centre) @ v @ v.T + centre
+        z_hat = (back * std.double() + mean.double()).to(z.dtype)
+        return float(within(z_hat, z, std).double().mean()), float((back - b).square().mean())
+
+    acc, mse = code(size)
+    by_size = {str(k): code(k)[0] for k in sizes if k <= z.shape[1]}
+    return {"linear_latent_accuracy": acc, "linear_latent_mse": mse, "linear_latent_accuracy_by_size": by_size,
+            "z_gt_components_99": int(torch.searchsorted(share, torch.tensor(0.99, dtype=share.dtype)) + 1),
+            "z_gt_components_999": int(torch.searchsorted(share, torch.tensor(0.999, dtype=share.dtype)) + 1),
+            "linear_fit_pairs": len(train_z)}
+
+
+def _z_gt(gz: Grammarizer, arrays: tuple[torch.Tensor, ...], batch_size: int = 1024) -> torch.Tensor:
+    """(target voxels, physical, environment, fingertip voxels, pose) of N pairs -> z_GT (N, m_T + m_G)."""
+    out = []
+    for s in _batches(len(arrays[-1]), batch_size):
+        z_t, z_g = gz.encode_parts(*_dev(gz, *(a[s] for a in arrays)))
+        out.append(torch.cat([z_t, z_g], 1).cpu())
+    return torch.cat(out)
+
+
 @torch.no_grad()
 def class_head_accuracy(model, tg, labels: np.ndarray, rows: np.ndarray, batch_size: int = 256) -> dict:
     """Accuracy of AE1's own linear class head (``train ae1 --class-weight`` or ``--class-only``) on the
@@ -412,6 +453,9 @@ def evaluate_checkpoint(kind: str, checkpoint: str | Path, data: str | Path, fin
             labels = None if extras.label is None else extras.label[both[:, 0].numpy()]
             out |= _probe(lambda k: model.encode(*paired(tg, ft, both[k])), labels, np.arange(len(train_pairs)),
                           len(train_pairs) + np.arange(len(pairs)), t.get("split_seed", 0), batch_size, "z_c_")
+            fit = train_pairs[:LINEAR_CODE_FIT_ROWS]  # the pairs are drawn in a seeded order: the first are a sample
+            out |= linear_code_bound(_z_gt(model, paired(tg, ft, fit)), _z_gt(model, paired(tg, ft, pairs)),
+                                     model.ae3.z_mean, model.ae3.z_std, model.ae3.config.latent)
         if plot:
             tv, p, e, gv, q = paired(tg, ft, spread(pairs))
             dec = model.decode(model.encode(tv, p, e, gv, q))

@@ -214,3 +214,28 @@ def transfer_table(folder: str | Path) -> str:
                         f"| {ev['bbox_fill_iou']:.3f} | {ev['feature_iou']:.3f} | {ev['probe_class_accuracy']:.3f} "
                         f"| {100 * ev['mass_rel_error']:.1f} %{moments} | {ev['com_error_mm']:.2f} mm |")
     return "\n".join(rows)
+
+
+def linear_bound_table(folder: str | Path) -> str:
+    """Markdown: AE3's latent accuracy beside a linear code of z_GT of the same width, one row per checkpoint.
+
+    ``folder/manifest.json`` lists the checkpoints (``{"rows": [{"name", "label", "width"}, ...]}``, width: m_C);
+    ``folder/NAME/val.json`` is what ``evaluate ae3 --checkpoint ... --split val --json`` wrote (its ``linear_*``
+    and ``z_gt_*`` keys, :func:`..metrics.linear_code_bound`). The by-width columns are the linear code's at 16,
+    32, 48 and 64."""
+    import json
+
+    root = Path(folder)
+    manifest = json.loads((root / "manifest.json").read_text())
+    rows = ["| AE3 | z_C width | latent accuracy | linear code of that width "
+            "| linear code of 16 / 32 / 48 / 64 | components for 99 % / 99.9 % of z_GT | target IoU, end to end "
+            "| pose error, random poses |",
+            "| --- " * 8 + "|"]
+    for r in manifest["rows"]:
+        ev = json.loads((root / r["name"] / "val.json").read_text())
+        by = " / ".join(f"{ev['linear_latent_accuracy_by_size'][k]:.2f}" for k in ("16", "32", "48", "64"))
+        rows.append(f"| {r['label']} | {r['width']} | {ev['latent_accuracy']:.3f} "
+                    f"| {ev['linear_latent_accuracy']:.3f} | {by} "
+                    f"| {ev['z_gt_components_99']} / {ev['z_gt_components_999']} | {ev['target_iou']:.3f} "
+                    f"| {ev['pose_error_mm']:.2f} mm, {ev['pose_error_deg']:.1f} deg |")
+    return "\n".join(rows)

@@ -70,8 +70,12 @@ def run(args: argparse.Namespace) -> int:
     by_class = m.get("class_head_accuracy_by_class", {})
     for k, v in m.items():
         if k not in ("split", "n_samples", "n_pairs", "tolerance_rel", "feature_stock", "class_only",
-                     "class_head_accuracy_by_class"):
+                     "class_head_accuracy_by_class", "linear_latent_accuracy_by_size"):
             print(f"  {k:<28} {v:.4g}" if isinstance(v, float) else f"  {k:<28} {v}")
+    if "linear_latent_accuracy_by_size" in m:
+        print("  (linear: a linear code of z_GT as wide as z_C, principal components of the train split's; "
+              "latent accuracy by its width: " + ", ".join(f"{k} {a:.3f}" for k, a in
+                                                            m["linear_latent_accuracy_by_size"].items()) + ")")
     if by_class:
         print("  class head accuracy by class: " + ", ".join(f"{c} {a:.2f}" for c, a in by_class.items()))
     if m.get("class_only"):

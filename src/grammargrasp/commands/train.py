@@ -69,6 +69,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "default 3000)")
     p.add_argument("--fusion-hidden", metavar="W1,W2,...",
                    help="AE3's encoder MLP widths, mirrored by its decoder (ae3; default 128,128)")
+    p.add_argument("--fusion-skip", action="store_true",
+                   help="a linear path beside AE3's encoder and decoder MLPs, so that z_C holds at least what a "
+                   "linear code of its width holds (ae3; default: the MLPs alone, the paper's)")
     p.add_argument("--channels", metavar="C1,C2,C3",
                    help="Conv3d channels of the three voxel stages (ae1, ae2; default 8,32,64)")
     p.add_argument("--norm", choices=VOXEL_NORMS, default="none",
@@ -173,8 +176,9 @@ def run(args: argparse.Namespace) -> int:
     if args.model != "ae3" and (args.pose_rows or args.pose_steps != 3000 or args.pose_rows_weight is not None):
         raise InputError("--pose-rows, --pose-rows-weight and --pose-steps shape AE2's pose path inside AE3's "
                          "grasp-aware training: give them to train ae3 --grasps")
-    if args.model != "ae3" and args.fusion_hidden:
-        raise InputError("--fusion-hidden sets AE3's MLP: give it to train ae3 (--channels shapes AE1 and AE2)")
+    if args.model != "ae3" and (args.fusion_hidden or args.fusion_skip):
+        raise InputError("--fusion-hidden and --fusion-skip shape AE3: give them to train ae3 (--channels shapes AE1 "
+                         "and AE2)")
     if args.model != "ae1" and args.class_only:
         raise InputError("--class-only trains AE1's encoder as a classifier: give it to train ae1")
     if args.model != "ae1" and args.log_scales:
@@ -201,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
                                 mask_schedule=_schedule(args), mask_weight=args.mask_weight,
                                 target_rows=args.target_rows, target_weight=args.target_weight,
                                 pose_rows=args.pose_rows, pose_steps=args.pose_steps,
-                                pose_rows_weight=args.pose_rows_weight,
+                                pose_rows_weight=args.pose_rows_weight, skip=args.fusion_skip,
                                 **({"hidden": _widths(args.fusion_hidden)} if args.fusion_hidden else {}),
                                 **common), train_ae3
     except ValueError as exc:

@@ -129,6 +129,10 @@ class FusionAEConfig:
     """A learned mask token: one value per z_GT slot, in standardised units, that stands in for the
     slots a mask hides (the masked AE3 of docs/design.md, ``train ae3 --mask``). False: no token, and
     the weights are exactly those of an AE3 without the option."""
+    skip: bool = False
+    """A linear path beside each MLP (``train ae3 --fusion-skip``): z_C = MLP(z) + W z and z^ = MLP'(z_C) +
+    W' z_C, so that AE3 holds at least what a linear code of its width holds. False: the paper's MLPs alone,
+    the weights exactly those of an AE3 without the option."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.latent < self.target_latent + self.fingertip_latent:
@@ -317,6 +321,9 @@ class FusionAE(nn.Module):
         _buffers(self, "z", m)
         if c.mask_token:  # registered last, and only then: an unmasked AE3 keeps its state dict and init
             self.mask = nn.Parameter(torch.zeros(m))
+        if c.skip:  # after everything else, for the same reason
+            self.encoder_skip = nn.Linear(m, c.latent, bias=False)
+            self.decoder_skip = nn.Linear(c.latent, m, bias=False)
 
     def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         self.z_mean.copy_(mean)
@@ -333,9 +340,13 @@ class FusionAE(nn.Module):
             if not self.config.mask_token:
                 raise ValueError("this AE3 has no mask token: train it with `train ae3 --mask`")
             z = torch.where(mask.to(z.device), self.mask.expand_as(z), z)
+        if self.config.skip:
+            return self.encoder(z) + self.encoder_skip(z)
         return self.encoder(z)
 
     def decode_normalised(self, z_c: torch.Tensor) -> torch.Tensor:
+        if self.config.skip:
+            return self.decoder(z_c) + self.decoder_skip(z_c)
         return self.decoder(z_c)  # (B, m_T + m_G), standardised
 
     def decode(self, z_c: torch.Tensor) -> torch.Tensor:

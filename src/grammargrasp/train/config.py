@@ -163,6 +163,8 @@ class AE3Config(TrainConfig):
     """Weight of L_pose in eq. (18)."""
     hidden: tuple[int, ...] = (128, 128)
     """Encoder MLP widths (mirrored by the decoder)."""
+    skip: bool = False
+    """A linear path beside AE3's encoder and decoder MLPs (``FusionAEConfig.skip``, ``--fusion-skip``)."""
     pairs_per_epoch: int | None = None
     """Pairs drawn per epoch; None = the larger of the two training splits (random pairing only)."""
     grasps: str = ""

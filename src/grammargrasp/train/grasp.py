@@ -290,7 +290,8 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     k_g = ae2.config.shape_latent
     pos_tr = tr[g.success[tr].bool()]
     arch = FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
-                          latent=cfg.latent or 32, hidden=cfg.hidden, mask_token=cfg.mask_schedule is not None)
+                          latent=cfg.latent or 32, hidden=cfg.hidden, mask_token=cfg.mask_schedule is not None,
+                          skip=cfg.skip)
     ae3 = fresh_model(arch, g_init)
     head = fresh_model(GraspHeadConfig(latent=arch.latent, hidden=cfg.head_hidden, bank=cfg.bank), g_init)
     with torch.no_grad():

@@ -190,7 +190,7 @@ def _ae3_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: 
                                                                        targets.environment))), len(targets), dev)
     z_g = _encode_all(lambda r: ae2.encode(tips.voxels(r).to(dev), tips.pose[r].to(dev)), len(tips), dev)
     ae3 = fresh_model(FusionAEConfig(target_latent=ae1.config.latent, fingertip_latent=ae2.config.latent,
-                                     latent=cfg.latent or 32, hidden=cfg.hidden), g_init)
+                                     latent=cfg.latent or 32, hidden=cfg.hidden, skip=cfg.skip), g_init)
     m_t, s_t = standardiser(z_t[st["train"]].cpu())
     m_g, s_g = standardiser(z_g[sg["train"]].cpu())
     mean, std = torch.cat([m_t, m_g]), torch.cat([s_t, s_g])
