@@ -1196,7 +1196,10 @@ def test_the_pose_rows_screen_comes_from_the_committed_runs():
     recipe-alone row is the shipped `every-size` bit for bit, each variant differs from it in the flags its row
     names, the sidecar's round trip equals `evaluate ae2`'s, the held-out figures come from the test-split JSON
     of the committed weights; docs/grasp-aware.md's agent screen is rebuilt against `every-size`'s records."""
+    import dataclasses
+
     from grammargrasp.report import ablation_table
+    from grammargrasp.train import AE3Config
 
     folder = ROOT / "docs" / "data" / "ablation-pose-rows"
     doc = (ROOT / "docs" / "autoencoders.md").read_text()
@@ -1204,6 +1207,7 @@ def test_the_pose_rows_screen_comes_from_the_committed_runs():
     shipped = json.loads((ROOT / "src" / "grammargrasp" / "weights" / "ae3-every-size.json").read_text())
     assert json.loads((folder / "every-size" / "ae3.json").read_text())["weights_sha256"] == shipped["weights_sha256"]
     base = json.loads((folder / "every-size" / "config.json").read_text())
+    base_ae1 = json.loads((folder / "every-size" / "ae3.json").read_text())["ae1_sha256"]
     manifest = json.loads((folder / "manifest.json").read_text())
     for v in manifest["variants"]:
         cfg = json.loads((folder / v["name"] / "config.json").read_text())
@@ -1211,10 +1215,13 @@ def test_the_pose_rows_screen_comes_from_the_committed_runs():
         ev = json.loads((folder / v["name"] / "eval.json").read_text())
         assert ev["split"] == "val" and ev["n_samples"] == 7000
         assert side["metrics"]["random_pose_error_deg"] == pytest.approx(ev["pose_error_deg"], rel=1e-5)
-        changed = {k for k in cfg if cfg.get(k) != base.get(k)} - {"out", "threads"}
+        default = {f.name: f.default for f in dataclasses.fields(AE3Config)}  # a key older runs did not write
+        changed = {k for k in cfg if cfg.get(k, default.get(k)) != base.get(k, default.get(k))} - {"out", "threads",
+                                                                                                    "ae1"}
+        assert side["ae1_sha256"] == base_ae1  # the same AE1 file by content: its path was resolved per copy
         flags = {"--pose-rows": "pose_rows", "--pose-path-weight": "pose_path_weight", "--tune-pose": "tune_pose",
                  "--pose-rows-weight": "pose_rows_weight", "--pose-steps": "pose_steps",
-                 "--fusion-hidden": "hidden"}
+                 "--fusion-hidden": "hidden", "--pose-hidden": "pose_hidden"}
         named = {flags[f] for f in v["flags"].split() if f.startswith("--")}
         if cfg["tune_pose"] == "none":  # untuned: the round trip's weight is not used (the default 1 is recorded)
             changed -= {"pose_path_weight"}
@@ -1230,18 +1237,32 @@ def test_the_pose_rows_screen_comes_from_the_committed_runs():
     assert f"**{t['pose_error_mm']:.2f} mm and {t['pose_error_deg']:.2f} deg**" in flat
     assert f"test AUC {h['head_auc']:.3f} against the raw-pose classifier's {h['raw_pose_auc']:.3f}" in flat
     assert f"within {h['ae3_pose_mm']:.2f} mm and {h['ae3_pose_deg']:.1f} deg" in flat
-    readme = " ".join((ROOT / "README.md").read_text().split())
-    es_head = json.loads((ROOT / "docs" / "data" / "eval-every-size" / "head_test.json").read_text())
-    assert f"{t['pose_error_mm']:.2f} mm, {t['pose_error_deg']:.2f} deg" in readme
-    assert f"head AUC {h['head_auc']:.3f} against `every-size`'s {es_head['head_auc']:.3f}" in readme
     w = ROOT / "docs" / "data" / "ae1-wide"
     kept = "`--pose-rows 256 --pose-path-weight 30`"
     assert_screen_in_doc({"every-size": (w / "sweep-val-log", w / "adapt-val-log"),
                           kept: (folder / "sweep-val-w30", folder / "adapt-val-w30")}, "every-size")
+    for steps in ("10000", "30000"):  # the longer refits, each against every-size alone
+        run = f"w30-ps{steps[:2]}k"
+        assert_screen_in_doc({"every-size": (w / "sweep-val-log", w / "adapt-val-log"),
+                              f"`--pose-rows 256 --pose-path-weight 30 --pose-steps {steps}`":
+                              (folder / f"sweep-val-{run}", folder / f"adapt-val-{run}")}, "every-size")
     for seed in (0, 1):  # the same validation tasks as every-size's screen
         pairs = [json.loads((d / f"seed{seed}" / "pairs.json").read_text())["pairs"]
-                 for d in (w / "adapt-val-log", folder / "adapt-val-w30")]
-        assert pairs[0] == pairs[1]
+                 for d in (w / "adapt-val-log", folder / "adapt-val-w30", folder / "adapt-val-w30-ps10k",
+                           folder / "adapt-val-w30-ps30k")]
+        assert all(p == pairs[0] for p in pairs)
+    cand = folder / "rows-256-w30-steps-10k"
+    side = json.loads((cand / "ae3.json").read_text())
+    assert side["weights_sha256"] == _sha256(cand / "ae3.safetensors") and side["pose_path_steps"] == 10000
+    t, h = (json.loads((folder / "test-rows-256-w30-steps-10k" / f).read_text())
+            for f in ("ae2_test.json", "head_test.json"))
+    assert t["split"] == h["split"] == "test" and t["pose_error_deg"] < 3.0
+    assert f"**{t['pose_error_mm']:.2f} mm and {t['pose_error_deg']:.2f} deg**" in flat
+    assert f"test AUC {h['head_auc']:.3f} against the raw-pose classifier's {h['raw_pose_auc']:.3f}" in flat
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    es_head = json.loads((ROOT / "docs" / "data" / "eval-every-size" / "head_test.json").read_text())
+    assert f"{t['pose_error_mm']:.2f} mm, {t['pose_error_deg']:.2f} deg" in readme
+    assert f"test AUC {h['head_auc']:.3f} against `every-size`'s {es_head['head_auc']:.3f}" in readme
 
 
 def test_the_linear_code_table_comes_from_the_committed_evaluations():

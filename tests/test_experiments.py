@@ -840,6 +840,31 @@ def test_pose_rows_keep_ae2s_round_trip_on_its_own_poses_and_resume_bit_identica
         AE3Config(data="t", fingertips="f", ae1="a", ae2="b", grasps="g", pose_rows=-1)
 
 
+def test_pose_hidden_gives_ae2_a_fresh_pose_path_and_keeps_its_voxel_path(files, tmp_path):
+    """--pose-hidden W: the checkpoint's AE2 has pose MLPs of width W, trained by the refit; every voxel-path
+    tensor and scale is the source AE2's; F_p keeps its size; no refit, no fresh path."""
+    from grammargrasp.train import AE3Config, train_ae3
+
+    kw = dict(data=str(files["targets"]), fingertips=str(files["fingertips"]), ae1=str(files["weights"]),
+              ae2=str(files["weights"]), grasps=str(files["grasps"]), latent=5, hidden=(12,), batch_size=16,
+              threads=1, pose_steps=40, bank=16, head_hidden=(8,), epochs=1)
+    res = train_ae3(AE3Config(out=str(tmp_path / "w"), pose_hidden=24, pose_rows=16, **kw))
+    g0, _ = ckpt.load_grammarizer(files["weights"])
+    g1, side = ckpt.load_grammarizer(res.checkpoint)
+    assert g1.ae2.config.pose_hidden == 24 and side["architecture"]["ae2"]["pose_hidden"] == 24
+    assert g1.ae2.config.pose_latent == g0.ae2.config.pose_latent
+    assert g1.ae2.pose_encoder[0].out_features == 24
+    old = g0.ae2.state_dict()
+    for name, t in g1.ae2.state_dict().items():
+        if not name.startswith(("pose_encoder.", "pose_decoder.", "position_")):
+            assert torch.equal(t, old[name]), name
+    assert side["training"]["pose_hidden"] == 24 and np.isfinite(side["pose_path_final_loss"])
+    with pytest.raises(ValueError, match="--pose-steps >= 1"):
+        AE3Config(**{**kw, "pose_steps": 0}, out="x", pose_hidden=24)
+    with pytest.raises(ValueError, match="give grasps"):
+        AE3Config(data="t", fingertips="f", ae1="a", ae2="b", pose_hidden=24)
+
+
 def test_train_ae3_cli_passes_target_rows_and_fusion_widths_through(files, tmp_path):
     from conftest import run_cli
 

@@ -64,6 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "none; docs/autoencoders.md)")
     p.add_argument("--pose-rows-weight", type=float, metavar="W",
                    help="weight of the --pose-rows term while the pose path is tuned (default: --pose-path-weight's)")
+    p.add_argument("--pose-hidden", type=int, metavar="W",
+                   help="give AE2 a fresh pose path of width W (its two MLPs; F_p keeps its size), trained by the "
+                   "refit of --pose-steps in place of AE2's own (ae3 --grasps; default: AE2's pose path as trained)")
     p.add_argument("--pose-steps", type=int, default=3000, metavar="N",
                    help="Adam steps of the refit of AE2's pose path to the grasp poses, before AE3 (ae3 --grasps; "
                    "default 3000)")
@@ -173,9 +176,10 @@ def run(args: argparse.Namespace) -> int:
     if args.model != "ae3" and (args.target_rows or args.target_weight != 1.0):
         raise InputError("--target-rows and --target-weight shape AE3's grasp-aware training: give them to "
                          "train ae3 --grasps")
-    if args.model != "ae3" and (args.pose_rows or args.pose_steps != 3000 or args.pose_rows_weight is not None):
-        raise InputError("--pose-rows, --pose-rows-weight and --pose-steps shape AE2's pose path inside AE3's "
-                         "grasp-aware training: give them to train ae3 --grasps")
+    if args.model != "ae3" and (args.pose_rows or args.pose_steps != 3000 or args.pose_rows_weight is not None
+                                or args.pose_hidden is not None):
+        raise InputError("--pose-rows, --pose-rows-weight, --pose-hidden and --pose-steps shape AE2's pose path "
+                         "inside AE3's grasp-aware training: give them to train ae3 --grasps")
     if args.model != "ae3" and (args.fusion_hidden or args.fusion_skip):
         raise InputError("--fusion-hidden and --fusion-skip shape AE3: give them to train ae3 (--channels shapes AE1 "
                          "and AE2)")
@@ -206,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
                                 target_rows=args.target_rows, target_weight=args.target_weight,
                                 pose_rows=args.pose_rows, pose_steps=args.pose_steps,
                                 pose_rows_weight=args.pose_rows_weight, skip=args.fusion_skip,
+                                pose_hidden=args.pose_hidden,
                                 **({"hidden": _widths(args.fusion_hidden)} if args.fusion_hidden else {}),
                                 **common), train_ae3
     except ValueError as exc:

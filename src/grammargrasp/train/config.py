@@ -209,6 +209,10 @@ class AE3Config(TrainConfig):
     was trained on) added to every step of AE2's pose-path refit and, with ``tune_pose``, to every batch's
     pose round trip (weighted as it is, ``pose_path_weight``): AE2 keeps its round trip on any pose while
     it learns the grasp poses. 0: none (the shipped recipes)."""
+    pose_hidden: int | None = None
+    """Grasp-aware only: a fresh pose path of this width for AE2 (encoder and decoder MLPs, F_p's size kept),
+    trained by the refit (``pose_steps`` > 0) in place of AE2's own; AE2's voxel path is kept. None: AE2's
+    pose path as it was trained (the shipped recipes)."""
     pose_rows_weight: float | None = None
     """Weight of the ``pose_rows`` term while the pose path is tuned; None: ``pose_path_weight``, the
     candidates' round trip's. (In the refit both terms weigh 1.)"""
@@ -230,6 +234,9 @@ class AE3Config(TrainConfig):
             raise ValueError("pose_path_weight (--pose-path-weight) must be >= 0")
         if self.pose_rows < 0 or (self.pose_rows_weight is not None and self.pose_rows_weight < 0):
             raise ValueError("pose_rows (--pose-rows) and pose_rows_weight (--pose-rows-weight) must be >= 0")
+        if self.pose_hidden is not None and (not self.grasps or self.pose_hidden < 1 or self.pose_steps < 1):
+            raise ValueError("--pose-hidden gives AE2 a fresh pose path for the refit to train: give grasps "
+                             "(--grasps), a width >= 1 and --pose-steps >= 1")
         if self.pose_rows and not self.grasps:
             raise ValueError("--pose-rows keeps AE2's round trip while its pose path learns the grasp poses: "
                              "give grasps (--grasps)")

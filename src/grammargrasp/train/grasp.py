@@ -150,6 +150,23 @@ def _fit_pose_path(ae2, poses: torch.Tensor, steps: int, batch: int, generator: 
     return {"pose_path_steps": steps, "pose_path_final_loss": last}
 
 
+def _fresh_pose_path(ae2, width: int, generator: torch.Generator):
+    """A copy of AE2 whose pose encoder and decoder are new MLPs of ``width`` (drawn from ``generator``), for the
+    refit to train (``AE3Config.pose_hidden``); the voxel path, F_p's size and the scales are AE2's."""
+    import dataclasses
+
+    from ..models import FingertipAE
+    from ..models.layers import init_parameters
+
+    new = FingertipAE(dataclasses.replace(ae2.config, pose_hidden=width))
+    for part in (new.pose_encoder, new.pose_decoder):
+        init_parameters(part, generator)
+    kept = {k: v for k, v in ae2.state_dict().items() if not k.startswith(("pose_encoder.", "pose_decoder."))}
+    missing, unexpected = new.load_state_dict(kept, strict=False)
+    assert not unexpected and all(k.startswith(("pose_encoder.", "pose_decoder.")) for k in missing)
+    return new.eval().requires_grad_(False)
+
+
 def _round_trip(ae2, p: torch.Tensor) -> torch.Tensor:
     """AE2's pose round trip loss on SI poses ``p`` (B, 7): encoder, decoder, against the standardised pose."""
     dev = next(ae2.pose_encoder.parameters()).device
@@ -277,6 +294,8 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
     g = load_grasps(cfg.grasps)
     check_grasps(g, cfg, targets, tips)
     tr, va = torch.from_numpy(g.rows("train")), torch.from_numpy(g.rows("val"))
+    if cfg.pose_hidden is not None:
+        ae2 = _fresh_pose_path(ae2, cfg.pose_hidden, g_init)
     tip_poses = _fingertip_poses(tips, cfg) if cfg.pose_rows else None
     pose_info = _fit_pose_path(ae2, g.pose[tr], cfg.pose_steps, 1024, g_init,
                                None if tip_poses is None else tip_poses["train"], cfg.pose_rows)
