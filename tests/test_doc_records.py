@@ -1326,3 +1326,25 @@ def test_the_linear_path_agent_screen_comes_from_the_committed_records():
     m = side["metrics"]
     assert f"within {m['pose_error_mm']:.2f} mm and {m['pose_error_deg']:.1f} deg" in doc
     assert f"head AUC of {m['head_auc']:.3f}" in doc
+
+
+def test_the_pose_rows_candidate_held_out_run_comes_from_the_committed_records():
+    """docs/grasp-aware.md, the held-out run of `--pose-steps 10000`: its rows from the records merged with
+    `every-size`'s and the pose agents'; the same test pairs as `every-size`'s; it does not beat `pose-reanchored`
+    with an interval above 0, where `every-size` does, which is why the default stays."""
+    import re
+
+    data = ROOT / "docs" / "data"
+    folders, tags = ("adapt-candidate-ps10k", "adapt-every-size-log", "adapt-tuned-pose"), ("ps", "log", "-")
+    bases = ("pose", "pose-reanchored", "latent-aligned-reopen@log")
+    low = _held_out_rows_in_doc(folders, bases, 1600, "latent-aligned-reopen@ps",
+                                ("latent-aligned-reopen@ps", "latent-aligned-reopen@log"), 6 + 9, tags=tags)
+    assert low("pose-reanchored", "all") < 0 < low("pose", "all")
+    table, doc = _held_out_table(folders, bases, 1600, tags)
+    line = next(x for x in table.splitlines() if x.startswith("| latent-aligned-reopen@log vs pose-reanchored | all |"))
+    value, lo, hi = re.findall(r"-?\d+\.\d+", line.split("|")[3])
+    assert float(lo) > 0 and f"`every-size` is +{value} % [+{lo}, +{hi}] in the same report" in doc
+    pairs = [json.loads((data / f / "pairs.json").read_text()) for f in folders[:2]]
+    assert pairs[0]["pairs"] == pairs[1]["pairs"] and pairs[0]["pools"] == pairs[1]["pools"]
+    assert pairs[0]["settings"]["weights"] == _sha256(data / "ablation-pose-rows" / "rows-256-w30-steps-10k"
+                                                      / "ae3.safetensors")
