@@ -1348,3 +1348,21 @@ def test_the_pose_rows_candidate_held_out_run_comes_from_the_committed_records()
     assert pairs[0]["pairs"] == pairs[1]["pairs"] and pairs[0]["pools"] == pairs[1]["pools"]
     assert pairs[0]["settings"]["weights"] == _sha256(data / "ablation-pose-rows" / "rows-256-w30-steps-10k"
                                                       / "ae3.safetensors")
+
+
+def test_the_24k_class_ceiling_comes_from_its_committed_records():
+    """docs/autoencoders.md, the class ceiling at 24,000 FeatureNet-style parts at 32^3: the figures are the
+    committed evaluation's, of the best epoch the sidecar names, on the test split of a 32^3 set."""
+    d = ROOT / "docs" / "data" / "class-ceiling-24k" / "fn100-24k-32"
+    ev, side, cfg = (json.loads((d / f).read_text()) for f in ("eval.json", "ae1.json", "config.json"))
+    log = (d / "log.csv").read_text().splitlines()[1:]
+    assert ev["split"] == "test" and cfg["class_only"] and side["architecture"]["grid_n"] == 32
+    assert side["epoch"] == 10 and len(log) == 13
+    assert min(range(len(log)), key=lambda i: float(log[i].split(",")[2])) + 1 == side["epoch"]
+    doc = " ".join((ROOT / "docs" / "autoencoders.md").read_text().split())
+    head, probe = 100 * ev["class_head_accuracy"], 100 * ev["probe_class_accuracy"]
+    assert f"the ceiling is {head:.1f} %** (probe {probe:.1f} %" in doc
+    assert f"constant guess {100 * ev['probe_constant_accuracy']:.1f} %), on {ev['n_samples']:,} held-out" in doc
+    assert f"(probe {100 * ev['probe_train_accuracy']:.1f} % on its training latents)" in doc
+    minutes = sum(float(r.split(",")[5]) for r in log) / 60
+    assert f"{minutes:.0f} min at two threads" in doc
