@@ -44,6 +44,9 @@ numbers, normalised; the paper's), or the first two columns of the rotation matr
 Gram-Schmidt), which unlike a quaternion is a continuous function of the rotation."""
 LR_SCHEDULES = ("constant", "cosine", "onecycle")
 """Learning-rate schedules of the trainings (:func:`.train.loop.lr_at`)."""
+AUGMENTS = ("none", "rotations", "symmetries")
+"""Grid symmetries AE1's training samples are turned by (:mod:`.train.augment`): none, the 24 rotations, or
+those and their 24 mirror images."""
 
 
 def check_arch(norm: str, block: str, downsample: str) -> None:

@@ -13,7 +13,7 @@ _SUMMARY = ("voxel_accuracy", "iou", "vector_accuracy", "pose_error_mm", "pose_e
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ..registry import LR_SCHEDULES, POSE_ROTATIONS, VOXEL_BLOCKS, VOXEL_DOWNSAMPLES, VOXEL_NORMS
+    from ..registry import AUGMENTS, LR_SCHEDULES, POSE_ROTATIONS, VOXEL_BLOCKS, VOXEL_DOWNSAMPLES, VOXEL_NORMS
     from ..registry import MODEL_KINDS as KINDS
 
     p = subparsers.add_parser(
@@ -103,6 +103,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="train AE1's encoder and class head on the class alone, no reconstruction: the "
                         "supervised ceiling of the linear probe for this encoder and data (ae1; the weights "
                         "are a classifier, not an autoencoder, so train ae3 refuses them)")
+    p.add_argument("--augment", choices=AUGMENTS, default="none",
+                   help="turn each training sample by a symmetry of the grid, drawn afresh every epoch (ae1): "
+                        "rotations (the 24 that turn the part), symmetries (those and their 24 mirror images) "
+                        "or none (the samples as stored, default); the centre of mass turns with the voxels")
     p.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="constant",
                    help="learning rate over the --epochs: constant (default), cosine (down to 0) or "
                         "onecycle (a rise over 30 %% of the steps, then down); with a schedule --epochs "
@@ -187,13 +191,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--class-only trains AE1's encoder as a classifier: give it to train ae1")
     if args.model != "ae1" and args.log_scales:
         raise InputError("--log-scales sets how AE1 standardises the physical vector: give it to train ae1")
+    if args.model != "ae1" and args.augment != "none":
+        raise InputError("--augment turns AE1's target samples: give it to train ae1")
     if args.model != "ae1" and args.class_weight:
         raise InputError("--class-weight trains a class head on AE1's z_T: give it to train ae1")
     try:
         if args.model == "ae1":
             cfg, fn = AE1Config(data=args.data, feature_weight=args.feature_weight,
                                       class_weight=args.class_weight, class_only=args.class_only,
-                                      log_scales=args.log_scales, **voxel,
+                                      log_scales=args.log_scales, augment=args.augment, **voxel,
                                       **common), train_ae1
         elif args.model == "ae2":
             cfg, fn = AE2Config(data=args.data, rotation=args.rotation, **voxel, **common), train_ae2

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..output import config_json
-from ..registry import LR_SCHEDULES, POSE_ROTATIONS, check_arch
+from ..registry import AUGMENTS, LR_SCHEDULES, POSE_ROTATIONS, check_arch
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -96,10 +96,16 @@ class AE1Config(TrainConfig):
     reconstruction: the supervised ceiling of the linear probe for this encoder and data (how much of the
     class a z_T of this architecture can hold linearly when asked for nothing else). The weights are a
     classifier, not an autoencoder: ``evaluate ae1`` scores only the class, and ``train ae3`` refuses them."""
+    augment: str = "none"
+    """Turn each training sample by a symmetry of the grid drawn afresh every epoch (``train/augment.py``):
+    "rotations" (the 24 that turn the part), "symmetries" (those and the 24 mirror images) or "none" (the
+    samples as stored, the paper's). The centre of mass turns with the voxels; validation is never turned."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_arch(self.norm, self.block, self.downsample)
+        if self.augment not in AUGMENTS:
+            raise ValueError(f"augment (--augment) must be one of {', '.join(AUGMENTS)}, got {self.augment!r}")
         if not self.feature_weight >= 0:
             raise ValueError(f"feature_weight (--feature-weight) must be >= 0, got {self.feature_weight}")
         if not self.class_weight >= 0:

@@ -26,6 +26,8 @@ from ..models import (
     standardiser,
 )
 from ..training_range import dataset_generator, sample_sizes, training_range
+from . import augment
+from .augment import symmetry_set
 from .config import AE1Config, AE2Config, AE3Config, TrainConfig, TrainResult
 from .data import FingertipArrays, TargetArrays, fixed_pairs, load_fingertips, load_targets, paired, split_by_group
 from .loop import Job, fit, seeds, setup
@@ -124,9 +126,24 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
     pw = _pos_weight(cfg.pos_weight, data.voxels, tr)
     removed = removed_material(data) if cfg.feature_weight > 0 else None
 
-    def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
-        v, p, e = (a[rows].to(dev, non_blocking=True) for a in (data.voxels, data.physical, data.environment))
-        r = None if removed is None else removed[rows].to(dev, non_blocking=True)
+    syms = symmetry_set(cfg.augment)
+
+    def draw(g: torch.Generator, _: np.random.Generator) -> torch.Tensor:
+        order = tr[torch.randperm(len(tr), generator=g)]
+        if len(syms) == 1:
+            return order
+        return torch.stack([order, torch.randint(len(syms), (len(order),), generator=g)], dim=1)
+
+    def loss(items: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        rows = items if items.ndim == 1 else items[:, 0]  # (B,) rows, or (B, 2) rows and symmetries
+        v, p, e = data.voxels[rows], data.physical[rows], data.environment[rows]
+        r = None if removed is None else removed[rows]
+        if items.ndim == 2:
+            v, com, *turned = augment.apply(v, p[:, 1:4], items[:, 1], syms, *(() if r is None else (r,)))
+            p = torch.cat([p[:, :1], com, p[:, 4:]], dim=1)
+            r = turned[0] if turned else None
+        v, p, e = (a.to(dev, non_blocking=True) for a in (v, p, e))
+        r = None if r is None else r.to(dev, non_blocking=True)
         y = None if labels is None else labels[rows].to(dev, non_blocking=True)
         return ae1_loss(model, v, p, e, vector_weight=cfg.vector_weight, pos_weight=pw, removed=r,
                         feature_weight=cfg.feature_weight, labels=y,
@@ -137,7 +154,7 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
             return class_head_accuracy(m, data, labels.numpy(), va.numpy())
         return evaluate_ae1(m, data.voxels[va], data.physical[va], data.environment[va])
 
-    return Job("ae1", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
+    return Job("ae1", model, model, draw, loss, va,
                 {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist(),
                                    "log_columns": list(LOG_COLUMNS) if cfg.log_scales else []},
                  "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()},
