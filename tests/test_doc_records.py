@@ -1366,3 +1366,30 @@ def test_the_24k_class_ceiling_comes_from_its_committed_records():
     assert f"(probe {100 * ev['probe_train_accuracy']:.1f} % on its training latents)" in doc
     minutes = sum(float(r.split(",")[5]) for r in log) / 60
     assert f"{minutes:.0f} min at two threads" in doc
+
+
+def test_the_symmetries_raise_the_class_ceiling_past_twice_the_parts():
+    """docs/autoencoders.md, the class ceiling with `--augment symmetries`: the figures are the committed
+    evaluation's; on the same 12,000 parts the turned samples beat the stored ones and the 24,000-part ceiling."""
+    root = ROOT / "docs" / "data"
+    d = root / "class-ceiling" / "fn100-12k-32-sym"
+    ev, side, cfg = (json.loads((d / f).read_text()) for f in ("eval.json", "ae1.json", "config.json"))
+    plain = json.loads((root / "class-ceiling" / "fn100-12k-32" / "eval.json").read_text())
+    twice = json.loads((root / "class-ceiling-24k" / "fn100-24k-32" / "eval.json").read_text())
+    assert cfg["augment"] == "symmetries" and cfg["class_only"] and cfg["data"] == "fn100-12k-32.h5"
+    assert ev["split"] == "test" and ev["n_samples"] == plain["n_samples"] and side["architecture"]["grid_n"] == 32
+    assert ev["class_head_accuracy"] > plain["class_head_accuracy"] + 0.1
+    assert ev["class_head_accuracy"] > twice["class_head_accuracy"]
+    assert ev["probe_train_accuracy"] - ev["probe_class_accuracy"] < 0.05  # it no longer overfits
+    doc = " ".join((ROOT / "docs" / "autoencoders.md").read_text().split())
+    assert (f"the classifier names **{100 * ev['class_head_accuracy']:.1f} %** of the held-out samples (probe "
+            f"{100 * ev['probe_class_accuracy']:.1f} %), against {100 * plain['class_head_accuracy']:.1f} % without "
+            f"it and {100 * twice['class_head_accuracy']:.1f} % on twice the parts") in doc
+    assert f"its probe scores {100 * ev['probe_train_accuracy']:.1f} % on its training latents" in doc
+    assert f"(without: {100 * plain['probe_train_accuracy']:.1f} %" in doc
+    log = (d / "log.csv").read_text().splitlines()[1:]
+    assert f"epoch {side['epoch']} of the {len(log)} allowed" in doc
+    assert f"two threads, {sum(float(r.split(',')[5]) for r in log) / 60:.0f} min here" in doc
+    by = ev["class_head_accuracy_by_class"]
+    for name in ("blind_hole", "circular_end_pocket", "six_sides_pocket", "through_hole", "rectangular_passage"):
+        assert f"{name} {by[name]:.2f}" in doc, name
