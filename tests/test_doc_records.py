@@ -1390,6 +1390,9 @@ def test_the_symmetries_raise_the_class_ceiling_past_twice_the_parts():
     log = (d / "log.csv").read_text().splitlines()[1:]
     assert f"epoch {side['epoch']} of the {len(log)} allowed" in doc
     assert f"two threads, {sum(float(r.split(',')[5]) for r in log) / 60:.0f} min here" in doc
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert (f"it lifts the classifier from {100 * plain['class_head_accuracy']:.1f} % to "
+            f"{100 * ev['class_head_accuracy']:.1f} %") in readme
     by = ev["class_head_accuracy_by_class"]
     for name in ("blind_hole", "circular_end_pocket", "six_sides_pocket", "through_hole", "rectangular_passage"):
         assert f"{name} {by[name]:.2f}" in doc, name
