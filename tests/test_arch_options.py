@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from safetensors import safe_open
 from safetensors.torch import load_file
-from test_train import TINY, write_fingertips, write_targets
+from test_train import TINY, kill_in_validation, write_fingertips, write_targets
 
 from grammargrasp import checkpoint as ckpt
 from grammargrasp.commands import train as train_cmd
@@ -129,23 +129,12 @@ def test_a_scheduled_run_sets_each_steps_rate(data: dict[str, Path], tmp_path: P
 
 def test_resume_of_a_scheduled_run_matches_the_uninterrupted_run(data: dict[str, Path], tmp_path: Path,
                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    from grammargrasp.train import loop
-
     kw = dict(data=str(data["targets"]), latent=6, patience=50, lr_schedule="onecycle", **TINY)
     train_ae1(AE1Config(out=str(tmp_path / "full"), epochs=4, **kw))
-    real_validate = loop.validate
-    calls = {"n": 0}
-
-    def killed_after_two_epochs(job, batch_size):  # noqa: ANN001, ANN202 - the loop's own signature
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt  # a kill during epoch 3: its state is never written
-        return real_validate(job, batch_size)
-
-    monkeypatch.setattr(loop, "validate", killed_after_two_epochs)
+    kill_in_validation(monkeypatch, 3)  # a kill during epoch 3: its state is never written
     with pytest.raises(KeyboardInterrupt):
         train_ae1(AE1Config(out=str(tmp_path / "cut"), epochs=4, **kw))
-    monkeypatch.setattr(loop, "validate", real_validate)
+    monkeypatch.undo()
     with pytest.raises(InputError, match="another configuration"):
         train_ae1(AE1Config(out=str(tmp_path / "cut"), epochs=6, **kw), resume=True)  # the schedule spans --epochs
     train_ae1(AE1Config(out=str(tmp_path / "cut"), epochs=4, **kw), resume=True)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
-from test_train import TINY, write_targets
+from test_train import TINY, kill_in_validation, write_targets
 
 from grammargrasp import checkpoint as ckpt
 from grammargrasp.commands import train as train_cmd
@@ -115,25 +115,14 @@ def test_an_augmented_epoch_visits_each_training_sample_once_and_its_loss_is_the
 
 def test_an_augmented_run_records_its_option_and_resumes_bit_identically(targets: Path, tmp_path: Path,
                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
-    from grammargrasp.train import loop
-
     kw = dict(data=str(targets), latent=6, patience=50, augment="rotations", **TINY)
     train_ae1(AE1Config(out=str(tmp_path / "full"), epochs=3, **kw))
     _, side = ckpt.load_model(tmp_path / "full" / "ae1.safetensors", "ae1")
     assert side["training"]["augment"] == "rotations"
-    real_validate = loop.validate
-    calls = {"n": 0}
-
-    def killed_in_epoch_two(job, batch_size):  # noqa: ANN001, ANN202 - the loop's own signature
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt
-        return real_validate(job, batch_size)
-
-    monkeypatch.setattr(loop, "validate", killed_in_epoch_two)
+    kill_in_validation(monkeypatch, 2)
     with pytest.raises(KeyboardInterrupt):
         train_ae1(AE1Config(out=str(tmp_path / "cut"), epochs=3, **kw))
-    monkeypatch.setattr(loop, "validate", real_validate)
+    monkeypatch.undo()
     with pytest.raises(InputError, match="another configuration"):
         train_ae1(AE1Config(out=str(tmp_path / "cut"), epochs=3, **{**kw, "augment": "symmetries"}), resume=True)
     train_ae1(AE1Config(out=str(tmp_path / "cut"), epochs=3, **kw), resume=True)

@@ -78,6 +78,23 @@ def write_targets(path: Path, parts: int = 10, per_part: int = 3, n: int = N, se
     return path
 
 
+def kill_in_validation(monkeypatch: pytest.MonkeyPatch, call: int) -> None:
+    """Make the training loop's ``call``-th validation raise KeyboardInterrupt: a kill during that epoch, whose
+    state is never written. ``monkeypatch.undo()`` or a fresh test restores the loop."""
+    from grammargrasp.train import loop
+
+    real_validate = loop.validate
+    calls = {"n": 0}
+
+    def killed(job, batch_size):  # noqa: ANN001, ANN202 - the loop's own signature
+        calls["n"] += 1
+        if calls["n"] == call:
+            raise KeyboardInterrupt
+        return real_validate(job, batch_size)
+
+    monkeypatch.setattr(loop, "validate", killed)
+
+
 def write_fingertips(path: Path, designs: int = 10, per_design: int = 3, n: int = N, seed: int = 1) -> Path:
     rng = np.random.default_rng(seed)
     s = designs * per_design
