@@ -1396,3 +1396,32 @@ def test_the_symmetries_raise_the_class_ceiling_past_twice_the_parts():
     by = ev["class_head_accuracy_by_class"]
     for name in ("blind_hole", "circular_end_pocket", "six_sides_pocket", "through_hole", "rectangular_passage"):
         assert f"{name} {by[name]:.2f}" in doc, name
+
+
+def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records():
+    """docs/autoencoders.md, AE1 with the class term and the symmetries on 24,000 parts at 32^3: the table is
+    rebuilt from the records, the text quotes the committed evaluation of the epoch the sidecar names, and the
+    validation losses it lists are the log's."""
+    from grammargrasp.report import ablation_table
+
+    folder = ROOT / "docs" / "data" / "ablation-ae1-fn100-24k-32-sym"
+    d = folder / "strided-fw4-cls1-32-sym"
+    ev, side, cfg = (json.loads((d / f).read_text()) for f in ("eval.json", "ae1.json", "config.json"))
+    assert cfg["augment"] == "symmetries" and cfg["class_weight"] == 1 and cfg["data"] == "fn100-24k-32.h5"
+    assert ev["split"] == "test" and side["architecture"]["grid_n"] == 32 and "iou" in ev
+    log = [r.split(",") for r in (d / "log.csv").read_text().splitlines()[1:]]
+    assert side["epoch"] == len(log) == 5  # the checkpoint scored is the last epoch run
+    doc = (ROOT / "docs" / "autoencoders.md").read_text()
+    assert ablation_table(folder, "ae1") in doc
+    flat = " ".join(doc.split())
+    assert "its validation loss fell at every epoch (" + ", ".join(f"{float(r[2]):.2f}" for r in log) + ")" in flat
+    assert (f"**After 5 epochs the probe reads {100 * ev['probe_class_accuracy']:.1f} %** of the "
+            f"{ev['n_samples']:,} held-out samples (its own head {100 * ev['class_head_accuracy']:.1f} %)") in flat
+    assert f"the probe scores {100 * ev['probe_train_accuracy']:.1f} % on the training latents" in flat
+    assert (f"IoU {ev['iou']:.3f}, {ev['iou_above_bbox_fill']:.3f} above the box fill, feature IoU "
+            f"{ev['feature_iou']:.3f}, mass {100 * ev['mass_rel_error']:.1f} %, "
+            f"COM {ev['com_error_mm']:.2f} mm") in flat
+    before = json.loads((ROOT / "docs" / "data" / "ablation-ae1-fn100-32" / "strided-fw4-cls1-32" / "eval.json")
+                        .read_text())
+    assert ev["probe_class_accuracy"] > before["probe_class_accuracy"]
+    assert f"above the {100 * before['probe_class_accuracy']:.1f} % of the 12-epoch AE1" in flat
