@@ -188,6 +188,24 @@ def test_save_load_round_trip_is_exact(kind: str, trained: dict[str, Path], data
         torch.testing.assert_close(a, b, rtol=0, atol=0)
 
 
+@pytest.mark.parametrize("kind", ["ae1", "ae3"])
+def test_one_model_saved_again_and_again_gives_the_same_bytes(kind: str, trained: dict[str, Path],
+                                                               tmp_path: Path) -> None:
+    # safetensors orders its metadata from a hash map; before checkpoint.canonical, 3 keys came out in
+    # another order from one save to the next, and so did the sidecar's weights_sha256
+    model, _ = ckpt.load_model(trained[kind], kind)
+    files = [ckpt.save_model(tmp_path / f"{i}.safetensors", kind, model, {"training": {}}).read_bytes()
+             for i in range(12)]
+    assert all(f == files[0] for f in files)
+    n = int.from_bytes(files[0][:8], "little")
+    assert n % 8 == 0
+    header = json.loads(files[0][8 : 8 + n])
+    assert list(header["__metadata__"]) == sorted(header["__metadata__"])
+    again, _ = ckpt.load_model(tmp_path / "0.safetensors", kind)
+    for (k, a), (k2, b) in zip(model.state_dict().items(), again.state_dict().items(), strict=True):
+        assert k == k2 and torch.equal(a, b), k
+
+
 def test_resume_is_bit_identical(data: dict[str, Path], tmp_path: Path) -> None:
     kw = dict(data=str(data["targets"]), latent=6, patience=50, **TINY)
     full = train_ae1(AE1Config(out=str(tmp_path / "full"), epochs=4, **kw))

@@ -94,7 +94,7 @@ def save_model(path: str | Path, kind: str, model: torch.nn.Module, info: dict) 
     arch = architecture_of(kind, model)
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     meta = {"format_version": str(FORMAT_VERSION), "kind": kind, "architecture": json.dumps(arch, sort_keys=True)}
-    data = st_save(tensors, metadata=meta)
+    data = canonical(st_save(tensors, metadata=meta))
     write_bytes(weights, data)
     write_json(sidecar, {
         **info,
@@ -107,6 +107,21 @@ def save_model(path: str | Path, kind: str, model: torch.nn.Module, info: dict) 
         "versions": library_versions(),
     }, indent=2, sort_keys=True, newline=True)
     return weights
+
+
+def canonical(data: bytes) -> bytes:
+    """The same safetensors file with its header's keys in sorted order. safetensors writes the metadata
+    from a hash map whose order changes from one map to the next, so one model saved twice gave two
+    files (and two ``weights_sha256``); the tensors' bytes and offsets are left as they are."""
+    n = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8 : 8 + n])
+    out = {}
+    if "__metadata__" in header:
+        out["__metadata__"] = dict(sorted(header.pop("__metadata__").items()))
+    out.update(sorted(header.items()))
+    text = json.dumps(out, separators=(",", ":"), ensure_ascii=False).encode()
+    text += b" " * (-len(text) % 8)  # the data start stays 8-byte aligned, as the format asks
+    return len(text).to_bytes(8, "little") + text + data[8 + n :]
 
 
 def read_sidecar(path: str | Path, kind: str | None = None) -> dict:
@@ -206,7 +221,7 @@ def save_training_state(
         "param_groups": opt["param_groups"],
         "numpy_rng": np_gen.bit_generator.state,
     }
-    write_bytes(path, st_save(tensors, metadata={"state": json.dumps(state)}))
+    write_bytes(path, canonical(st_save(tensors, metadata={"state": json.dumps(state)})))
 
 
 def load_training_state(

@@ -58,7 +58,10 @@ def _head(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..memory import keep_freed_memory
     from ..metrics import evaluate_checkpoint
+
+    keep_freed_memory()  # large batches of 32^3 voxels: reuse freed pages (grammargrasp.memory)
 
     if args.model == "head":
         return _head(args)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..memory import allocator
 from ..models import ae1_loss, ae2_loss
 from ..output import library_versions, write_json
 from .config import AE1Config, AE2Config
@@ -113,7 +114,7 @@ def bench_train(kind: str = "ae1", grid_n: int = 16, batch_size: int = 256, step
         loop_s = min(loop_s, timed(lambda: train_epoch(job, opt, order, batch_size)))
     n = batch_size * steps
     result = {"kind": kind, "grid_n": grid_n, "batch_size": batch_size, "steps": steps, "rounds": rounds,
-              "threads": torch.get_num_threads(), "device": str(dev),
+              "threads": torch.get_num_threads(), "device": str(dev), "allocator": allocator(),
               "bare_samples_per_s": n / bare_s, "loop_samples_per_s": n / loop_s,
               "loop_over_bare": bare_s / loop_s, "versions": library_versions()}
     log.info("bench train %s: loop %.0f samples/s, bare %.0f samples/s (%.0f %%)", kind,

@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from .. import checkpoint as ckpt
 from ..errors import InputError
+from ..memory import keep_freed_memory
 from ..output import write_json, write_text
 from .config import TrainConfig, TrainResult
 
@@ -52,6 +53,7 @@ def seeds(seed: int) -> tuple[torch.Generator, torch.Generator, np.random.Genera
 
 
 def setup(cfg: TrainConfig) -> torch.device:
+    keep_freed_memory()  # a third less kernel time at 32^3 (grammargrasp.memory); same bytes trained
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     if str(cfg.device).startswith("cuda") and not torch.cuda.is_available():
