@@ -241,6 +241,25 @@ def test_family_starts_open_the_search_and_the_explorer_sets_out_from_the_best(f
         DesignConfig(starts="best")
 
 
+def test_both_starts_split_the_search_between_the_proposal_and_the_best_family(files, designed):
+    from grammargrasp.design.search import family_starts
+
+    gz, sample, env = designed["gz"], designed["sample"], designed["env"]
+    names = [n for n, _ in family_starts(gz, sample, env)]
+    k = 1 + len(names)
+    budget = k + 5  # the proposal's branch gets 3 (the odd one), the family's 2
+    r = design_part(sample, gz, env, DesignConfig(budget=budget, starts="both"), progress=False)
+    fam = design_part(sample, gz, env, DesignConfig(budget=k, starts="families"), progress=False)
+    assert r.objectives[:k] == fam.objectives  # the same starts, simulated first
+    assert r.start == "proposal+" + names[int(np.argmax(fam.objectives[1:]))]
+    # the first branch is the proposal's own search: the candidates a starts=proposal run makes first
+    alone = design_part(sample, gz, env, DesignConfig(budget=1 + 3), progress=False)
+    assert r.objectives[k : k + 3] == alone.objectives[1:]
+    assert r.candidates == budget and r.best.score.objective == max(r.objectives)
+    again = design_part(sample, gz, env, DesignConfig(budget=budget, starts="both"), progress=False)
+    assert again.objectives == r.objectives and again.start == r.start
+
+
 def test_written_stl_is_watertight_and_reloads_to_the_same_outcome(designed):
     import trimesh
 

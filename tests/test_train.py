@@ -349,6 +349,9 @@ def test_bench_train_reports_both_rates(tmp_path: Path, kind: str) -> None:
     saved = json.loads((tmp_path / "b.json").read_text())
     for key in ("loop_samples_per_s", "bare_samples_per_s", "loop_over_bare"):
         assert saved[key] == pytest.approx(r[key]) and r[key] > 0
+    assert saved["allocator"] in ("keep", "system")
+    assert saved["loop_minor_faults_per_sample"] >= 0
+    assert 0 <= saved["loop_system_time_share"] <= 1
 
 
 def test_a_run_saved_before_a_config_field_existed_resumes_when_the_field_is_at_its_default():

@@ -57,5 +57,10 @@ def check_arch(norm: str, block: str, downsample: str) -> None:
             raise ValueError(f"{name} {value!r} (--{name}): choose one of {', '.join(choices)}")
 
 
-DESIGN_STARTS = ("proposal", "families")
+DESIGN_STARTS = ("proposal", "families", "both")
 """Where ``grammargrasp design`` starts its search (``DesignConfig.starts``; docs/design.md)."""
+DESIGN_STARTS_HELP = (
+    "where the design search starts: proposal (AE3's masked completion, default); families (the proposal and "
+    "the families' pads encoded beside the part, 7 candidates at 16^3, are simulated first and the explorer "
+    "sets out from the best); both (the same 7 first, then the explorer sets out from the proposal and from "
+    "the best of the families' encodings, with half of the rest of the budget each)")

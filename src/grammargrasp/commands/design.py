@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..registry import DESIGN_STARTS
+from ..registry import DESIGN_STARTS_HELP as STARTS_HELP
 from .argtypes import positive_int
 
 
@@ -29,9 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="explorer over z_C (default power: episodic PoWER; cmaes: CMA-ES)")
     p.add_argument("--seed", type=int, default=0, help="seed of the explorer (default 0)")
     p.add_argument("--starts", choices=DESIGN_STARTS, default="proposal",
-                   help="where the design search starts: proposal (AE3's masked completion, default) or families "
-                        "(the proposal and the 8 families' pads encoded beside the part are the first 9 "
-                        "candidates; the explorer sets out from the best)")
+                   help=STARTS_HELP)
     p.add_argument("--weights", default="masked",
                    help="an AE3 checkpoint with a mask token (default: the shipped `masked`)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default 1: one core)")

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..registry import DESIGN_STARTS, SPLITS
+from ..registry import DESIGN_STARTS_HELP as STARTS_HELP
 from .argtypes import positive_int
 
 
@@ -30,9 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "candidates the eight families share, for a comparison at equal episodes (default: "
                         "--budget)")
     p.add_argument("--starts", choices=DESIGN_STARTS, default="proposal",
-                   help="where the design search starts: proposal (AE3's masked completion, default) or families "
-                        "(the proposal and the 8 families' pads encoded beside the part are the first 9 "
-                        "candidates; the explorer sets out from the best)")
+                   help=STARTS_HELP)
     p.add_argument("--explorer", choices=("power", "cmaes"), default="power", help="explorer (default power)")
     p.add_argument("--seed", type=int, default=0, help="seed of the searches and of the random designs (default 0)")
     p.add_argument("--workers", type=positive_int, default=2, help="parts in parallel processes (default 2)")

@@ -125,31 +125,29 @@ NO_PAD = RobustScore(0.0, 0.0, DEFAULT_CONFIG.grip_force, 0.0, {"all": {"success
 def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None, np.ndarray, np.ndarray | None]]],
             objective: RobustObjective, mean: np.ndarray, std: np.ndarray, config: DesignConfig,
             log_path: str | Path | None, progress: bool, desc: str, starts: np.ndarray | None = None,
-            std_at: Callable[[np.ndarray], np.ndarray] | None = None
-            ) -> tuple[Candidate, Candidate, int, list[float], int]:
+            std_at: Callable[[np.ndarray], np.ndarray] | None = None, both: bool = False
+            ) -> tuple[Candidate, Candidate, int, list[float], list[int]]:
     """The loop: the starts first (default: the mean alone), then the explorer's batches from the best
-    start (first of equals), with ``std_at(that start)`` as its spread where given, else ``std``;
-    -> (best, first, candidates, objectives, index of the start the explorer set out from)."""
+    start (first of equals), with ``std_at(that start)`` as its spread where given, else ``std``. With
+    ``both`` (and more than one start) the explorer sets out twice, first from the first start (the
+    proposal), then from the best of the others, each with half of what the starts leave of the budget
+    (the first gets the odd candidate); -> (best, first, candidates, objectives, indices of the starts the
+    explorer set out from)."""
     from tqdm import tqdm
 
     from ..explore.loop import EXPLORERS
     from ..output import write_text
 
     starts = mean[None] if starts is None else np.asarray(starts, dtype=np.float64)
-    explorer = None
-    chosen = 0
     rng = np.random.default_rng(np.random.SeedSequence(config.seed))
     best = first = None
     objectives: list[float] = []
     lines: list[str] = []
     bar = tqdm(total=config.budget, desc=desc, unit="cand", disable=not progress, leave=False)
     batch = 0
-    while len(objectives) < config.budget:
-        if batch > 0 and explorer is None:
-            chosen = int(np.argmax(objectives[: len(starts)]))
-            explorer = EXPLORERS[config.explorer](starts[chosen], std if std_at is None else std_at(starts[chosen]))
-        params = starts if batch == 0 else explorer.ask(rng)
-        params = params[: config.budget - len(objectives)]
+
+    def run(params: np.ndarray) -> list[float]:
+        nonlocal best, first
         scores = []
         for pad, pose, occ in propose(params):
             s = NO_PAD if pad is None else objective.score(pad, pose)
@@ -162,9 +160,25 @@ def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None,
             lines.append(json.dumps({"candidate": c.index, "batch": batch, "pose": [float(v) for v in pose],
                                      "pad_cells": None if occ is None else int(occ.sum()), **s.to_dict()}))
             bar.update(1)
-        if batch > 0 and len(params) == explorer.batch_size:
-            explorer.tell(params, np.array(scores))
-        batch += 1
+        return scores
+
+    run(starts[: config.budget])
+    batch = 1
+    scored = objectives[: len(starts)]
+    if both and len(scored) > 1:
+        chosen = [0, 1 + int(np.argmax(scored[1:]))]
+    else:
+        chosen = [int(np.argmax(scored))]
+    left = config.budget - len(objectives)
+    ends = [config.budget - left // len(chosen) * (len(chosen) - 1 - k) for k in range(len(chosen))]
+    for k, end in zip(chosen, ends, strict=True):
+        explorer = EXPLORERS[config.explorer](starts[k], std if std_at is None else std_at(starts[k]))
+        while len(objectives) < end:
+            params = explorer.ask(rng)[: end - len(objectives)]
+            scores = run(params)
+            if len(params) == explorer.batch_size:
+                explorer.tell(params, np.array(scores))
+            batch += 1
     bar.close()
     if log_path is not None:
         write_text(log_path, "\n".join(lines) + "\n")
@@ -224,7 +238,7 @@ def design_part(sample: TargetSample, grammarizer, environment: Environment | No
     z0, p0 = design_start(grammarizer, sample, env)
     std = matched_latent_std(grammarizer.decode_pose, z0)
     labels, starts = ["proposal"], [np.zeros(len(z0))]
-    if config.starts == "families":
+    if config.starts in ("families", "both"):
         for name, z in family_starts(grammarizer, sample, env, config.pad_friction):
             labels.append(name)
             starts.append(z - z0)
@@ -245,8 +259,10 @@ def design_part(sample: TargetSample, grammarizer, environment: Environment | No
         return np.full(len(z0), std if not delta.any() else matched_latent_std(grammarizer.decode_pose, z0 + delta))
 
     best, first, n, objs, chosen = _search(propose, objective, np.zeros(len(z0)), np.full(len(z0), std), config,
-                                           log_path, progress, "design", np.stack(starts), std_at)
-    return SearchResult(best, first, n, objective.episodes, time.perf_counter() - t0, p0, objs, labels[chosen])
+                                           log_path, progress, "design", np.stack(starts), std_at,
+                                           both=config.starts == "both")
+    return SearchResult(best, first, n, objective.episodes, time.perf_counter() - t0, p0, objs,
+                        "+".join(labels[k] for k in chosen))
 
 
 def family_starts(grammarizer, sample: TargetSample, environment: Environment,

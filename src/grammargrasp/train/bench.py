@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import math
+import resource
 import tempfile
 import time
 from collections.abc import Callable
@@ -109,14 +110,24 @@ def bench_train(kind: str = "ae1", grid_n: int = 16, batch_size: int = 256, step
     step()
     train_epoch(job, opt, order[:batch_size], batch_size)  # warm-up both paths
     bare_s, loop_s = math.inf, math.inf
+    faults, user_s, system_s = 0, 0.0, 0.0
     for _ in range(rounds):  # interleaved rounds, best of each: robust to other load on shared cores
         bare_s = min(bare_s, timed(bare_run))
+        before = resource.getrusage(resource.RUSAGE_SELF)
         loop_s = min(loop_s, timed(lambda: train_epoch(job, opt, order, batch_size)))
+        after = resource.getrusage(resource.RUSAGE_SELF)
+        faults += after.ru_minflt - before.ru_minflt
+        user_s += after.ru_utime - before.ru_utime
+        system_s += after.ru_stime - before.ru_stime
     n = batch_size * steps
     result = {"kind": kind, "grid_n": grid_n, "batch_size": batch_size, "steps": steps, "rounds": rounds,
               "threads": torch.get_num_threads(), "device": str(dev), "allocator": allocator(),
               "bare_samples_per_s": n / bare_s, "loop_samples_per_s": n / loop_s,
-              "loop_over_bare": bare_s / loop_s, "versions": library_versions()}
+              "loop_over_bare": bare_s / loop_s,
+              # the loop's rounds, all threads: page faults (a fresh mapping zero-filled) and kernel time
+              "loop_minor_faults_per_sample": faults / (rounds * n),
+              "loop_system_time_share": system_s / max(user_s + system_s, 1e-9),
+              "versions": library_versions()}
     log.info("bench train %s: loop %.0f samples/s, bare %.0f samples/s (%.0f %%)", kind,
              result["loop_samples_per_s"], result["bare_samples_per_s"], 100 * result["loop_over_bare"])
     if json_path is not None:
