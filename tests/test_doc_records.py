@@ -1425,3 +1425,23 @@ def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records
                         .read_text())
     assert ev["probe_class_accuracy"] > before["probe_class_accuracy"]
     assert f"above the {100 * before['probe_class_accuracy']:.1f} % of the 12-epoch AE1" in flat
+
+
+def test_the_allocator_table_comes_from_the_committed_benchmarks():
+    """docs/benchmarks.md, "The allocator": each row from the two JSONs `bench train` wrote, one per setting."""
+    folder = ROOT / "docs" / "data" / "bench-train-allocator"
+    doc = (ROOT / "docs" / "benchmarks.md").read_text()
+    for grid in (16, 32):
+        runs = {s: json.loads((folder / f"bench-train-{grid}-{s}.json").read_text()) for s in ("system", "keep")}
+        for setting, r in runs.items():
+            assert {r["ae1_allocator"], r["ae2_allocator"]} == {setting} and r["ae1_grid_n"] == grid
+        for kind in ("ae1", "ae2"):
+            cells = []
+            for setting in ("system", "keep"):
+                r = runs[setting]
+                cells += [f"{r[f'{kind}_loop_samples_per_s']:.1f}", f"{r[f'{kind}_loop_minor_faults_per_sample']:.1f}",
+                          f"{100 * r[f'{kind}_loop_system_time_share']:.1f} %"]
+            speedup = runs["keep"][f"{kind}_loop_samples_per_s"] / runs["system"][f"{kind}_loop_samples_per_s"]
+            row = f"| {grid}^3 | {kind.upper()} | " + " | ".join(cells) + f" | {speedup:.2f} |"
+            assert row in doc, row
+            assert runs["keep"][f"{kind}_loop_minor_faults_per_sample"] < 1 < speedup
