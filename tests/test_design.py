@@ -306,6 +306,36 @@ def test_fixed_pad_baseline_uses_the_same_objective(files):
     assert np.array_equal(r.first.pose, r.start_pose)
 
 
+FRESH_PAD_SEARCH = """
+import json, sys
+from grammargrasp import checkpoint as ckpt
+from grammargrasp.design.search import DesignConfig, explore_pad
+from grammargrasp.fingertips import default_fingertip
+from grammargrasp.io import read_target
+gz, _ = ckpt.load_grammarizer(sys.argv[1])
+r = explore_pad(read_target(sys.argv[2], 0), default_fingertip("concave_cylinder"), gz,
+                config=DesignConfig(budget=6), progress=False)
+print(json.dumps({"objectives": r.objectives, "pose": [float(v) for v in r.best.pose]}))
+"""
+
+
+def test_a_pad_search_gives_the_same_figures_whatever_ran_before_it_in_the_process(files, designed):
+    """design-compare runs the design and then the families' searches in one worker process: a family's
+    figures must not depend on that history (compiled scenes and simulator state are per search)."""
+    import subprocess
+    import sys
+
+    gz, sample, env = designed["gz"], designed["sample"], designed["env"]
+    design_part(sample, gz, env, DesignConfig(budget=9, starts="both"), progress=False)
+    here = explore_pad(sample, default_fingertip("concave_cylinder"), gz, config=DesignConfig(budget=6),
+                       progress=False)
+    p = subprocess.run([sys.executable, "-c", FRESH_PAD_SEARCH, str(files["masked"].checkpoint),
+                        str(files["targets"])], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    fresh = json.loads(p.stdout.strip().splitlines()[-1])
+    assert fresh["objectives"] == here.objectives and fresh["pose"] == [float(v) for v in here.best.pose]
+
+
 def test_compare_at_equal_episodes_gives_the_design_its_own_budget(files):
     """--design-budget: the design searches its own number of candidates, the families and the random design
     keep --budget, the records say so and the report names both budgets."""

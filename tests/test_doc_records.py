@@ -1445,3 +1445,32 @@ def test_the_allocator_table_comes_from_the_committed_benchmarks():
             row = f"| {grid}^3 | {kind.upper()} | " + " | ".join(cells) + f" | {speedup:.2f} |"
             assert row in doc, row
             assert runs["keep"][f"{kind}_loop_minor_faults_per_sample"] < 1 < speedup
+
+
+def test_the_equal_episodes_both_starts_comparison_comes_from_the_committed_records(tmp_path):
+    """docs/design.md, "At equal episodes, from both starts": 320 candidates, the explorer set out from the proposal
+    and from the best family's encoding; the records rebuild compare.md and the doc's row, and the part-by-part
+    claims against the best family and against the two one-start searches hold."""
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data" / "design-compare-val-equal-both"
+    records = read_records(data / "records.jsonl")
+    assert len(records) == 8 and all(r["settings"]["design"]["starts"] == "both" for r in records)
+    assert {r["design"]["candidates"] for r in records} == {320}
+    assert all(r["design"]["start"].startswith("proposal+") for r in records)
+    report(records, tmp_path)
+    md = (tmp_path / "compare.md").read_text()
+    assert md == (data / "compare.md").read_text()
+    assert md.splitlines()[2] in (ROOT / "docs" / "design.md").read_text()
+    proposal = {r["sample"]: r for r in read_records(ROOT / "docs" / "data" / "design-compare-val-equal"
+                                                     / "records.jsonl")}
+    families = {r["sample"]: r for r in read_records(ROOT / "docs" / "data" / "design-compare-val-equal-families"
+                                                     / "records.jsonl")}
+    best = [r["families"][r["best_family"]]["objective"] for r in records]
+    mine = [r["design"]["objective"] for r in records]
+    assert sum(m > b for m, b in zip(mine, best)) == 6 and sum(m == b for m, b in zip(mine, best)) == 1
+    assert all(r["best_family"] == proposal[r["sample"]]["best_family"] for r in records)
+    delta = [r["design"]["objective"] - proposal[r["sample"]]["design"]["objective"] for r in records]
+    assert sum(d > 0 for d in delta) == 5 and sum(d < 0 for d in delta) == 3 and min(delta) > -0.010
+    blind = next(r for r in records if r["class"] == "blind_hole")
+    assert families[blind["sample"]]["design"]["objective"] == 1.0 and blind["design"]["objective"] > 1.14
