@@ -1468,7 +1468,8 @@ def test_the_equal_episodes_both_starts_comparison_comes_from_the_committed_reco
                                                      / "records.jsonl")}
     best = [r["families"][r["best_family"]]["objective"] for r in records]
     mine = [r["design"]["objective"] for r in records]
-    assert sum(m > b for m, b in zip(mine, best)) == 6 and sum(m == b for m, b in zip(mine, best)) == 1
+    pairs = list(zip(mine, best, strict=True))
+    assert sum(m > b for m, b in pairs) == 6 and sum(m == b for m, b in pairs) == 1
     assert all(r["best_family"] == proposal[r["sample"]]["best_family"] for r in records)
     delta = [r["design"]["objective"] - proposal[r["sample"]]["design"]["objective"] for r in records]
     assert sum(d > 0 for d in delta) == 5 and sum(d < 0 for d in delta) == 3 and min(delta) > -0.010
