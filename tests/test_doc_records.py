@@ -1410,17 +1410,25 @@ def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records
     assert cfg["augment"] == "symmetries" and cfg["class_weight"] == 1 and cfg["data"] == "fn100-24k-32.h5"
     assert ev["split"] == "test" and side["architecture"]["grid_n"] == 32 and "iou" in ev
     log = [r.split(",") for r in (d / "log.csv").read_text().splitlines()[1:]]
-    assert side["epoch"] == len(log) == 5  # the checkpoint scored is the last epoch run
+    assert side["epoch"] == len(log) == 10  # the checkpoint scored is the last epoch run
     doc = (ROOT / "docs" / "autoencoders.md").read_text()
     assert ablation_table(folder, "ae1") in doc
     flat = " ".join(doc.split())
     assert "its validation loss fell at every epoch (" + ", ".join(f"{float(r[2]):.2f}" for r in log) + ")" in flat
-    assert (f"**After 5 epochs the probe reads {100 * ev['probe_class_accuracy']:.1f} %** of the "
-            f"{ev['n_samples']:,} held-out samples (its own head {100 * ev['class_head_accuracy']:.1f} %)") in flat
+    assert (f"**After 10 epochs the probe reads {100 * ev['probe_class_accuracy']:.1f} %** of the "
+            f"{ev['n_samples']:,} held-out samples (its own head {100 * ev['class_head_accuracy']:.1f} %;") in flat
+    weakest = sorted(ev["class_head_accuracy_by_class"].items(), key=lambda kv: kv[1])[:4]
+    assert "Weakest classes: " + ", ".join(f"{c} {a:.2f}" for c, a in weakest[:3]) in flat
+    assert f"and {weakest[3][0]} {weakest[3][1]:.2f}" in flat
     assert f"the probe scores {100 * ev['probe_train_accuracy']:.1f} % on the training latents" in flat
     assert (f"IoU {ev['iou']:.3f}, {ev['iou_above_bbox_fill']:.3f} above the box fill, feature IoU "
             f"{ev['feature_iou']:.3f}, mass {100 * ev['mass_rel_error']:.1f} %, "
             f"COM {ev['com_error_mm']:.2f} mm") in flat
+    at5 = json.loads((d / "eval-epoch5.json").read_text())  # the same run's first chunk, scored then
+    assert f"after 5 epochs {100 * at5['probe_class_accuracy']:.1f} %" in flat
+    assert (f"(after 5 epochs {at5['iou']:.3f}, +{at5['iou_above_bbox_fill']:.3f}, {at5['feature_iou']:.3f}, "
+            f"{100 * at5['mass_rel_error']:.1f} %, {at5['com_error_mm']:.2f} mm)") in flat
+    assert ev["probe_class_accuracy"] > at5["probe_class_accuracy"] and ev["feature_iou"] > at5["feature_iou"]
     before = json.loads((ROOT / "docs" / "data" / "ablation-ae1-fn100-32" / "strided-fw4-cls1-32" / "eval.json")
                         .read_text())
     assert ev["probe_class_accuracy"] > before["probe_class_accuracy"]
