@@ -1483,3 +1483,37 @@ def test_the_equal_episodes_both_starts_comparison_comes_from_the_committed_reco
     assert sum(d > 0 for d in delta) == 5 and sum(d < 0 for d in delta) == 3 and min(delta) > -0.010
     blind = next(r for r in records if r["class"] == "blind_hole")
     assert families[blind["sample"]]["design"]["objective"] == 1.0 and blind["design"]["objective"] > 1.14
+
+
+def test_the_test_split_comparison_from_both_starts_comes_from_the_committed_records(tmp_path):
+    """docs/design.md, "The test-split comparison at equal episodes, from both starts": the records rebuild
+    compare.md and the doc's row, and the part-by-part claims against the best family and the proposal's own
+    320-candidate search hold."""
+    import collections
+
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data" / "design-compare-test-equal-both"
+    records = read_records(data / "records.jsonl")
+    assert len(records) == 24 and all(r["settings"]["design"]["starts"] == "both" for r in records)
+    assert {r["design"]["candidates"] for r in records} == {320} and all(r["settings"]["split"] == "test"
+                                                                          for r in records)
+    report(records, tmp_path)
+    md = (tmp_path / "compare.md").read_text()
+    assert md == (data / "compare.md").read_text()
+    doc = (ROOT / "docs" / "design.md").read_text()
+    assert md.splitlines()[2] in doc
+    best = {r["sample"]: r["families"][r["best_family"]]["objective"] for r in records}
+    wins = [r for r in records if r["design"]["objective"] > best[r["sample"]]]
+    losses = [r for r in records if r["design"]["objective"] < best[r["sample"]]]
+    assert (len(wins), len(losses)) == (16, 7)
+    assert collections.Counter(r["best_family"] for r in losses) == {"pins": 4, "concave_cylinder": 2,
+                                                                     "convex_cylinder": 1}
+    assert all(r["design"]["objective"] > 1 for r in records)
+    proposal = {r["sample"]: r for r in read_records(ROOT / "docs" / "data" / "design-compare-test-equal"
+                                                     / "records.jsonl")}
+    delta = {r["class"]: r["design"]["objective"] - proposal[r["sample"]]["design"]["objective"] for r in records}
+    assert (sum(d > 0 for d in delta.values()), sum(d < 0 for d in delta.values())) == (11, 10)
+    assert min(delta, key=delta.get) == "circular_end_pocket" and -0.018 < min(delta.values()) < -0.017
+    old_wins = sum(r["design"]["objective"] > r["families"][r["best_family"]]["objective"] for r in proposal.values())
+    assert old_wins == 12
