@@ -1517,3 +1517,43 @@ def test_the_test_split_comparison_from_both_starts_comes_from_the_committed_rec
     assert min(delta, key=delta.get) == "circular_end_pocket" and -0.018 < min(delta.values()) < -0.017
     old_wins = sum(r["design"]["objective"] > r["families"][r["best_family"]]["objective"] for r in proposal.values())
     assert old_wins == 12
+
+
+def test_the_48_part_test_split_comparison_from_both_starts_comes_from_the_committed_records(tmp_path):
+    """docs/design.md, "The same comparison on 48 test parts": the 24-part run resumed with --parts 48; its first
+    24 records are the 24-part run's, the records rebuild compare.md and the doc's row, and the text's counts
+    (wins, ties, losses by family, the second half alone, the design's time) hold."""
+    import collections
+
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data" / "design-compare-test-equal-both48"
+    records = read_records(data / "records.jsonl")
+    first = (ROOT / "docs" / "data" / "design-compare-test-equal-both" / "records.jsonl").read_text()
+    assert (data / "records.jsonl").read_text().startswith(first)
+    assert len(records) == 48 and len({r["settings"]["split"] for r in records}) == 1
+    assert all(r["settings"] == records[0]["settings"] for r in records) and records[0]["settings"]["split"] == "test"
+    assert collections.Counter(r["class"] for r in records) == {c: 2 for c in {r["class"] for r in records}}
+    report(records, tmp_path)
+    md = (tmp_path / "compare.md").read_text()
+    assert md == (data / "compare.md").read_text()
+    doc = " ".join((ROOT / "docs" / "design.md").read_text().split())
+    assert md.splitlines()[2] in doc
+    s = json.loads((tmp_path / "summary.json").read_text())["groups"]["all"]["beats_best_family"]
+    assert s["ci95_low"] > 0.5 and s["value"] >= 0.6  # issue 12's share goal, interval included
+
+    def outcome(rs):
+        pairs = [(r["design"]["objective"], r["families"][r["best_family"]]["objective"]) for r in rs]
+        return sum(m > b for m, b in pairs), sum(m == b for m, b in pairs), sum(m < b for m, b in pairs)
+
+    assert outcome(records) == (32, 6, 10) and outcome(records[24:]) == (16, 5, 3)
+    assert "on 32 of 48 parts: 66.7 %, 95 % interval 54.2-79.2 %" in doc
+    losses = [r for r in records if r["design"]["objective"] < r["families"][r["best_family"]]["objective"]]
+    assert collections.Counter(r["best_family"] for r in losses) == {"concave_cylinder": 5, "pins": 4,
+                                                                     "convex_cylinder": 1}
+    assert all(r["design"]["objective"] > 1 for r in records)
+    half = report(records[24:], tmp_path / "half")["groups"]["all"]["beats_best_family"]
+    assert f"16 of 24 (interval {100 * half['ci95_low']:.1f}-{100 * half['ci95_high']:.1f} %)" in doc
+    times = [json.loads(line)["design_s"] for line in (data / "timings.jsonl").read_text().splitlines()[24:]]
+    assert (f"**{sum(times) / len(times):.0f} s per part on average ({min(times):.0f}-{max(times):.0f} s)**"
+            in doc)
