@@ -408,3 +408,31 @@ def test_design_cli_writes_files_that_grasp_reloads_and_compare_resumes(files, t
 
     report(read_records(tmp_path / "p" / "records.jsonl"), tmp_path / "r")  # the report rebuilds from the file
     assert (tmp_path / "r" / "compare.md").read_text() == (tmp_path / "p" / "compare.md").read_text()
+
+
+def test_the_design_command_defaults_to_the_setting_its_comparison_measured():
+    """`design` (and `bench design`) run registry.DESIGN_BUDGET candidates from DESIGN_START unless told; the
+    API's DesignConfig() and design-compare keep the plain search, so earlier records' commands still hold."""
+    from grammargrasp.cli import build_parser
+    from grammargrasp.registry import DESIGN_BUDGET, DESIGN_START
+
+    parser = build_parser()
+    args = parser.parse_args(["design", "--target", "part.stl", "--units", "mm"])
+    assert (args.budget, args.starts) == (DESIGN_BUDGET, DESIGN_START) == (320, "both")
+    bench = parser.parse_args(["bench", "design", "--targets", "t.h5", "--fingertips", "f.h5"])
+    assert (bench.budget, bench.starts) == (DESIGN_BUDGET, DESIGN_START)
+    compare = parser.parse_args(["design-compare", "--targets", "t.h5", "--fingertips", "f.h5"])
+    assert (compare.budget, compare.starts, compare.design_budget) == (40, "proposal", None)
+    assert (DesignConfig().budget, DesignConfig().starts) == (40, "proposal")
+    quick = parser.parse_args(["design", "--target", "part.stl", "--units", "mm", "--budget", "40", "--starts",
+                               "proposal"])
+    assert (quick.budget, quick.starts) == (40, "proposal")
+
+
+def test_bench_design_times_the_setting_it_is_given(files):
+    from grammargrasp.commands.bench_design import bench_design
+
+    w = str(files["masked"].checkpoint)
+    r = bench_design(str(files["targets"]), str(files["fingertips"]), w, "val", parts=1, budget=2, starts="proposal")
+    assert (r["budget"], r["starts"], len(r["samples"]), len(r["seconds_per_part"])) == (2, "proposal", 1, 1)
+    assert r["episodes_per_s"] > 0 and r["max_seconds_per_part"] == r["seconds_per_part"][0]

@@ -1557,3 +1557,23 @@ def test_the_48_part_test_split_comparison_from_both_starts_comes_from_the_commi
     times = [json.loads(line)["design_s"] for line in (data / "timings.jsonl").read_text().splitlines()[24:]]
     assert (f"**{sum(times) / len(times):.0f} s per part on average ({min(times):.0f}-{max(times):.0f} s)**"
             in doc)
+
+
+def test_the_design_benchmark_table_comes_from_the_committed_jsons():
+    """docs/benchmarks.md, "Fingertip design": each row from its `bench design` JSON; the default row is at
+    `design`'s own defaults and under the issue's 2 minutes a part."""
+    from grammargrasp.registry import DESIGN_BUDGET, DESIGN_START
+
+    doc = (ROOT / "docs" / "benchmarks.md").read_text()
+    rows = {"bench_design.json": "320 candidates, both starts (default)",
+            "bench_design-budget40.json": "40 candidates, proposal (earlier default)"}
+    for name, label in rows.items():
+        r = json.loads((ROOT / "docs" / "data" / name).read_text())
+        times = ", ".join(f"{t:.1f}" for t in r["seconds_per_part"])
+        row = (f"| {label} | {times} | **{r['mean_seconds_per_part']:.1f} / {r['max_seconds_per_part']:.1f}** | "
+               f"{r['episodes_per_s']:.1f} |")
+        assert row in doc, row
+        assert r["max_seconds_per_part"] < r["goal_seconds_per_part"] == 120
+    new = json.loads((ROOT / "docs" / "data" / "bench_design.json").read_text())
+    assert (new["budget"], new["starts"]) == (DESIGN_BUDGET, DESIGN_START)
+    assert f"--budget {DESIGN_BUDGET} --starts {DESIGN_START}" in new["command"]

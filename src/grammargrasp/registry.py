@@ -59,8 +59,13 @@ def check_arch(norm: str, block: str, downsample: str) -> None:
 
 DESIGN_STARTS = ("proposal", "families", "both")
 """Where ``grammargrasp design`` starts its search (``DesignConfig.starts``; docs/design.md)."""
+DESIGN_BUDGET = 320
+"""``grammargrasp design``'s default candidates: the episodes the 8 families' searches of ``design-compare`` share
+(8 x 40), the budget at which ``--starts both`` beat the best family on 32 of 48 test parts (docs/design.md)."""
+DESIGN_START = "both"
+"""``grammargrasp design``'s default start (chosen on the validation split; docs/design.md, section 2)."""
 DESIGN_STARTS_HELP = (
-    "where the design search starts: proposal (AE3's masked completion, default); families (the proposal and "
+    "where the design search starts: proposal (AE3's masked completion); families (the proposal and "
     "the families' pads encoded beside the part, 7 candidates at 16^3, are simulated first and the explorer "
     "sets out from the best); both (the same 7 first, then the explorer sets out from the proposal and from "
     "the best of the families' encodings, with half of the rest of the budget each)")

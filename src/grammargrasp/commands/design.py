@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..registry import DESIGN_STARTS
+from ..registry import DESIGN_BUDGET, DESIGN_START, DESIGN_STARTS
 from ..registry import DESIGN_STARTS_HELP as STARTS_HELP
 from .argtypes import positive_int
 
@@ -24,13 +24,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--target", required=True, help=TARGET_HELP)
     p.add_argument("--units", choices=tuple(UNITS), help="units of a mesh file target")
     p.add_argument("--environment", help="rh=50,t=20,irr=0,g=9.81 (default: the dataset sample's, else these)")
-    p.add_argument("--budget", type=positive_int, default=40,
-                   help="candidates to simulate, AE3's proposal included; each is 4 episodes (default 40)")
+    p.add_argument("--budget", type=positive_int, default=DESIGN_BUDGET,
+                   help=f"candidates to simulate, AE3's proposal included; each is 4 episodes (default "
+                        f"{DESIGN_BUDGET}: under a minute a part on one core, mostly; 40 is the quick look)")
     p.add_argument("--explorer", choices=("power", "cmaes"), default="power",
                    help="explorer over z_C (default power: episodic PoWER; cmaes: CMA-ES)")
     p.add_argument("--seed", type=int, default=0, help="seed of the explorer (default 0)")
-    p.add_argument("--starts", choices=DESIGN_STARTS, default="proposal",
-                   help=STARTS_HELP)
+    p.add_argument("--starts", choices=DESIGN_STARTS, default=DESIGN_START,
+                   help=f"{STARTS_HELP} (default {DESIGN_START})")
     p.add_argument("--weights", default="masked",
                    help="an AE3 checkpoint with a mask token (default: the shipped `masked`)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default 1: one core)")

@@ -31,7 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "candidates the eight families share, for a comparison at equal episodes (default: "
                         "--budget)")
     p.add_argument("--starts", choices=DESIGN_STARTS, default="proposal",
-                   help=STARTS_HELP)
+                   help=f"{STARTS_HELP} (default proposal, as the earlier runs' records; `design` defaults to "
+                        "both)")
     p.add_argument("--explorer", choices=("power", "cmaes"), default="power", help="explorer (default power)")
     p.add_argument("--seed", type=int, default=0, help="seed of the searches and of the random designs (default 0)")
     p.add_argument("--workers", type=positive_int, default=2, help="parts in parallel processes (default 2)")

@@ -24,6 +24,12 @@ start pose (``z_C = E([z_T, F_G(family),
 F_p(p0_family)])``, anchored to that pose); the explorer then starts at the best of them, with the
 spread matched there. The candidates stay designs: each is decoded from z_C to voxels and fitted to
 the mount like any other. The starts count against the budget (7 of the default 40 at 16^3).
+``both``: the same starts, then the explorer sets out twice, from the proposal and from the best of the
+families' encodings, with half of the rest of the budget each.
+
+``DesignConfig()`` is the plain search (40 candidates from the proposal), the unit of ``design-compare``'s
+baselines; the ``design`` command runs ``registry.DESIGN_BUDGET`` candidates from ``registry.DESIGN_START``
+by default, the setting its comparison measured.
 """
 
 from __future__ import annotations
@@ -68,7 +74,7 @@ class DesignConfig:
     pad_friction: float = PAD_FRICTION
     """Friction coefficient of the pad material at the reference environment."""
     starts: str = "proposal"
-    """Where the search starts (module docstring, "Starts"): "proposal" or "families"."""
+    """Where the search starts (module docstring, "Starts"): "proposal", "families" or "both"."""
 
     def __post_init__(self) -> None:
         if self.starts not in DESIGN_STARTS:
