@@ -436,3 +436,59 @@ def test_bench_design_times_the_setting_it_is_given(files):
     r = bench_design(str(files["targets"]), str(files["fingertips"]), w, "val", parts=1, budget=2, starts="proposal")
     assert (r["budget"], r["starts"], len(r["samples"]), len(r["seconds_per_part"])) == (2, "proposal", 1, 1)
     assert r["episodes_per_s"] > 0 and r["max_seconds_per_part"] == r["seconds_per_part"][0]
+
+
+def test_a_mask_token_on_a_trained_ae3_leaves_every_unmasked_output_as_it_was(files, tmp_path):
+    """train ae3 --mask-from: only the token is learnt; encoder, decoder, head and the autoencoders are the
+    checkpoint's bit for bit, so the unmasked metrics are its own; a masked encoding now uses the token."""
+    from grammargrasp.train import AE3Config, train_ae3
+
+    kw = {k: files["kw"][k] for k in ("data", "fingertips", "grasps", "batch_size", "threads", "bank")}
+    base, base_side = ckpt.load_grammarizer(files["plain"].checkpoint)
+    r = train_ae3(AE3Config(out=str(tmp_path / "tok"), epochs=3, lr=0.05, mask_schedule=MASK_SCHEDULE,
+                            mask_from=str(files["plain"].checkpoint), **kw))
+    gz, side = ckpt.load_grammarizer(r.checkpoint)
+    own = dict(gz.state_dict())
+    token = own.pop("ae3.mask")
+    assert token.abs().sum() > 0 and token.numel() == gz.ae3.config.target_latent + gz.ae3.config.fingertip_latent
+    theirs = base.state_dict()
+    assert own.keys() == theirs.keys() and all(torch.equal(own[k], theirs[k]) for k in own)
+    assert side["mask_from"]["weights_sha256"] == base_side["weights_sha256"]
+    assert side["normalisation"] == base_side["normalisation"]
+    for key in ("head_auc", "pose_error_mm", "latent_mse", "random_pose_error_mm"):
+        assert side["metrics"][key] == base_side["metrics"][key], key
+    assert "masked_fingertip_mse" in side["metrics"]
+    hide = torch.zeros(1, token.numel(), dtype=torch.bool)
+    hide[0, gz.ae3.config.target_latent:] = True
+    z = torch.randn(4, token.numel())
+    assert not torch.equal(gz.ae3.encode(z, hide), gz.ae3.encode(z))
+    with pytest.raises(InputError, match="mask token already"):
+        train_ae3(AE3Config(out=str(tmp_path / "x"), epochs=1, mask_schedule=MASK_SCHEDULE,
+                            mask_from=str(files["masked"].checkpoint), **kw))
+    with pytest.raises(ValueError, match="leave out --latent"):
+        AE3Config(out=str(tmp_path / "x"), mask_schedule=MASK_SCHEDULE, mask_from="m", latent=4, **kw)
+
+
+def test_a_masked_encoder_beside_a_trained_ae3_keeps_the_unmasked_path(files, tmp_path):
+    """--mask-from with --mask-encoder: a second encoder for masked inputs is learnt (it starts as the first and
+    moves), the first encoder, the decoder and the head stay the checkpoint's bit for bit; the checkpoint reloads."""
+    from grammargrasp.train import AE3Config, train_ae3
+
+    kw = {k: files["kw"][k] for k in ("data", "fingertips", "grasps", "batch_size", "threads", "bank")}
+    base, _ = ckpt.load_grammarizer(files["plain"].checkpoint)
+    r = train_ae3(AE3Config(out=str(tmp_path / "enc"), epochs=2, mask_schedule=MASK_SCHEDULE, mask_encoder=True,
+                            mask_from=str(files["plain"].checkpoint), **kw))
+    gz, side = ckpt.load_grammarizer(r.checkpoint)
+    assert side["architecture"]["ae3"]["mask_encoder"] is True
+    own, theirs = gz.state_dict(), base.state_dict()
+    assert all(torch.equal(own[k], v) for k, v in theirs.items())
+    added = sorted(set(own) - set(theirs))
+    assert added[0] == "ae3.mask" and all(k.startswith("ae3.masked_encoder.") for k in added[1:])
+    moved = [k for k in added[1:] if not torch.equal(own[k], own[k.replace("masked_encoder", "encoder")])]
+    assert moved  # the masked path learnt something of its own
+    m = gz.ae3.config.target_latent + gz.ae3.config.fingertip_latent
+    z, none = torch.randn(3, m), torch.zeros(1, m, dtype=torch.bool)
+    assert torch.equal(gz.ae3.encode(z), base.ae3.encode(z))
+    assert not torch.equal(gz.ae3.encode(z, none), gz.ae3.encode(z))  # a mask given: the masked path
+    with pytest.raises(ValueError, match="give --mask-from"):
+        AE3Config(out=str(tmp_path / "x"), mask_schedule=MASK_SCHEDULE, mask_encoder=True, **kw)

@@ -1577,3 +1577,52 @@ def test_the_design_benchmark_table_comes_from_the_committed_jsons():
     new = json.loads((ROOT / "docs" / "data" / "bench_design.json").read_text())
     assert (new["budget"], new["starts"]) == (DESIGN_BUDGET, DESIGN_START)
     assert f"--budget {DESIGN_BUDGET} --starts {DESIGN_START}" in new["command"]
+
+
+def test_the_mask_from_variants_come_from_their_committed_records(tmp_path):
+    """docs/design.md, "Keeping the unmasked AE3 exactly": the frozen variants' unmasked metrics are the
+    checkpoint's (the same day's evaluate ae3 JSON, every figure equal), and the table's design figures are
+    rebuilt from the validation records of each variant and of the shipped `masked` on the same parts."""
+    from grammargrasp.design.compare import read_records, report
+
+    d = ROOT / "docs" / "data" / "ae3-mask-from"
+    base = json.loads((ROOT / "src" / "grammargrasp" / "weights" / "ae3.json").read_text())
+    doc = " ".join((ROOT / "docs" / "design.md").read_text().split())
+    for name in ("token", "encoder"):
+        side = json.loads((d / name / "ae3.json").read_text())
+        assert side["mask_from"]["weights_sha256"] == base["weights_sha256"]
+        assert side["architecture"]["ae3"].get("mask_encoder", False) is (name == "encoder")  # token: made before
+        for key in ("head_auc", "pose_error_mm", "pose_error_deg", "latent_mse"):
+            # the checkpoint's own were computed on an earlier day's machine: equal to 6 digits
+            assert side["metrics"][key] == pytest.approx(base["metrics"][key], rel=1e-5), (name, key)
+    token = json.loads((d / "token" / "eval-val.json").read_text())
+    same_day = json.loads((d / "grasp-aware-eval-val.json").read_text())
+    assert token == same_day
+    wide = json.loads((d / "wide-256" / "eval-val.json").read_text())
+    shipped = json.loads((ROOT / "docs" / "data" / "ae3-masked-eval-val.json").read_text())
+    assert wide["latent_accuracy"] < shipped["latent_accuracy"] < token["latent_accuracy"] - 0.02
+    assert f"| {100 * token['latent_accuracy']:.1f} % (identical) |" in doc
+    assert f"| {100 * wide['latent_accuracy']:.1f} % |" in doc
+
+    def row(folder):
+        records = read_records(folder / "records.jsonl")
+        md = report(records, tmp_path / folder.name)
+        assert (tmp_path / folder.name / "compare.md").read_text() == (folder / "compare.md").read_text()
+        a = md["groups"]["all"]
+        wins = sum(r["design"]["objective"] > r["families"][r["best_family"]]["objective"] for r in records)
+        b = a["beats_best_family"]
+        share = (f"{wins} of {len(records)}: {100 * b['value']:.1f} % [{100 * b['ci95_low']:.1f} %, "
+                 f"{100 * b['ci95_high']:.1f} %]")
+        return share, f"{a['mean_force_design_N']:.2f} / {a['mean_force_best_family_N']:.2f} N"
+
+    whole = ROOT / "docs" / "data" / "design-compare-val-equal-both24"
+    first = (ROOT / "docs" / "data" / "design-compare-val-equal-both" / "records.jsonl").read_text()
+    assert (whole / "records.jsonl").read_text().startswith(first)
+    share, force = row(whole)
+    assert f"| **{share}** | **{force}** |" in doc
+    for name in ("token", "encoder"):
+        share, force = row(ROOT / "docs" / "data" / "design-compare-val-mask-from" / name)
+        assert f"| {share} | {force} |" in doc, name
+    tok = read_records(ROOT / "docs" / "data" / "design-compare-val-mask-from" / "token" / "records.jsonl")
+    assert [r["sample"] for r in tok] == [r["sample"] for r in read_records(whole / "records.jsonl")]
+    assert {r["settings"]["split"] for r in tok} == {"val"}

@@ -49,6 +49,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--mask-schedule", metavar="P1,P2,P3,P4",
                    help="probabilities of the masking modes fingertip, fingertip_part, fingertip_pose, "
                    "fingertip_target (implies --mask; default 0.5,0.2,0.2,0.1)")
+    p.add_argument("--mask-from", metavar="CHECKPOINT",
+                   help="learn only the mask token on this unmasked grasp-aware AE3 (a path or shipped name, e.g. "
+                   "grasp-aware), everything else frozen, so the unmasked outputs stay the checkpoint's exactly; "
+                   "AE1 and AE2 come from it (--ae1/--ae2 are not used; implies --mask; docs/design.md)")
+    p.add_argument("--mask-encoder", action="store_true",
+                   help="with --mask-from: also learn a second encoder for masked inputs, started as a copy of the "
+                   "checkpoint's; the unmasked path stays the checkpoint's exactly")
     p.add_argument("--mask-weight", type=float, default=0.5,
                    help="weight of the masked copies' terms in the training loss (--mask; default 0.5)")
     p.add_argument("--target-rows", type=int, default=0, metavar="K",
@@ -146,6 +153,19 @@ def _widths(text: str) -> tuple[int, ...]:
     return _ints(text, "--fusion-hidden", "positive layer widths", "128,128")
 
 
+def _mask_from(args: argparse.Namespace) -> str:
+    """--mask-from -> AE3Config.mask_from: a shipped name resolved to its file, a path as given."""
+    if not args.mask_from:
+        return ""
+    from ..weights import NAMED, resolve
+
+    path = resolve(args.mask_from)
+    if args.mask_from not in NAMED and not path.exists():
+        raise InputError(f"--mask-from {args.mask_from}: no such checkpoint; give an AE3 checkpoint, its run folder "
+                         f"or a shipped name ({', '.join(NAMED)})")
+    return str(path)
+
+
 def _schedule(args: argparse.Namespace) -> tuple[float, ...] | None:
     """--mask / --mask-schedule -> AE3Config.mask_schedule (None: the unmasked AE3)."""
     if args.mask_schedule:
@@ -154,7 +174,7 @@ def _schedule(args: argparse.Namespace) -> tuple[float, ...] | None:
         except ValueError:
             raise InputError(f"--mask-schedule {args.mask_schedule!r}: give four probabilities, e.g. "
                              "0.5,0.2,0.2,0.1") from None
-    if args.mask:
+    if args.mask or args.mask_from:
         from ..train.mask import MASK_SCHEDULE
 
         return MASK_SCHEDULE
@@ -216,7 +236,8 @@ def run(args: argparse.Namespace) -> int:
                                 target_rows=args.target_rows, target_weight=args.target_weight,
                                 pose_rows=args.pose_rows, pose_steps=args.pose_steps,
                                 pose_rows_weight=args.pose_rows_weight, skip=args.fusion_skip,
-                                pose_hidden=args.pose_hidden,
+                                pose_hidden=args.pose_hidden, mask_from=_mask_from(args),
+                                mask_encoder=args.mask_encoder,
                                 **({"hidden": _widths(args.fusion_hidden)} if args.fusion_hidden else {}),
                                 **common), train_ae3
     except ValueError as exc:

@@ -134,9 +134,16 @@ class FusionAEConfig:
     W' z_C, so that AE3 holds at least what a linear code of its width holds. False: the paper's MLPs alone,
     the weights exactly those of an AE3 without the option."""
 
+    mask_encoder: bool = False
+    """With ``mask_token``: a second encoder, of the first one's shape, for masked inputs only
+    (``train ae3 --mask-from ... --mask-encoder``): ``encode(z, mask)`` uses it, ``encode(z)`` the first, so a
+    masked AE3 made on a trained one keeps that one's unmasked outputs exactly. False: one encoder for both."""
+
     def __post_init__(self) -> None:
         if not 1 <= self.latent < self.target_latent + self.fingertip_latent:
             raise ValueError(f"latent (m_C) must be in [1, m_T + m_G), got {self.latent}")
+        if self.mask_encoder and not self.mask_token:
+            raise ValueError("mask_encoder encodes masked inputs: it needs mask_token")
 
     def to_json(self) -> dict:
         return config_json(self)
@@ -324,6 +331,10 @@ class FusionAE(nn.Module):
         if c.skip:  # after everything else, for the same reason
             self.encoder_skip = nn.Linear(m, c.latent, bias=False)
             self.decoder_skip = nn.Linear(c.latent, m, bias=False)
+        if c.mask_encoder:  # last of all
+            self.masked_encoder = mlp([m, *c.hidden, c.latent])
+            if c.skip:
+                self.masked_encoder_skip = nn.Linear(m, c.latent, bias=False)
 
     def set_normalisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         self.z_mean.copy_(mean)
@@ -340,6 +351,10 @@ class FusionAE(nn.Module):
             if not self.config.mask_token:
                 raise ValueError("this AE3 has no mask token: train it with `train ae3 --mask`")
             z = torch.where(mask.to(z.device), self.mask.expand_as(z), z)
+            if self.config.mask_encoder:
+                if self.config.skip:
+                    return self.masked_encoder(z) + self.masked_encoder_skip(z)
+                return self.masked_encoder(z)
         if self.config.skip:
             return self.encoder(z) + self.encoder_skip(z)
         return self.encoder(z)

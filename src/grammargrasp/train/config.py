@@ -203,6 +203,14 @@ class AE3Config(TrainConfig):
     mask_weight: float = 0.5
     """Weight of the masked copies' reconstruction and pose terms beside the unmasked ones, in the training
     loss only: the validation loss (early stopping, the best epoch) is the unmasked AE3's."""
+    mask_from: str = ""
+    """The masked AE3 as a mask token on a trained one (docs/design.md, "The mask token alone"): an unmasked
+    grasp-aware AE3 checkpoint (path or shipped name) whose AE1, AE2, AE3 and head are kept frozen; only the
+    token is learnt, on the masked copies' terms, which are then also the validation loss. So the unmasked
+    model's every output, and its metrics, are the checkpoint's exactly. Empty: AE3 trained whole."""
+    mask_encoder: bool = False
+    """With ``mask_from``: also learn a second encoder for masked inputs (``FusionAEConfig.mask_encoder``),
+    started as a copy of the checkpoint's; the unmasked path stays the checkpoint's exactly."""
     target_rows: int = 0
     """Grasp-aware only (train/grasp.py): extra targets per batch, drawn from every target sample of the
     split (not only the grasp pairs' few), each beside the F_G and F_p of a successful grasp of the batch;
@@ -254,6 +262,17 @@ class AE3Config(TrainConfig):
             check_schedule(tuple(self.mask_schedule))
             if not self.mask_weight > 0:
                 raise ValueError(f"mask_weight must be > 0, got {self.mask_weight}")
+        if self.mask_encoder and not self.mask_from:
+            raise ValueError("--mask-encoder learns a masked path beside a trained AE3: give --mask-from")
+        if self.mask_from:
+            if self.mask_schedule is None:
+                raise ValueError("--mask-from learns a mask token: give --mask (or --mask-schedule)")
+            changed = [flag for flag, on in (("--tune-pose", self.tune_pose != "none"), ("--target-rows",
+                       self.target_rows), ("--pose-rows", self.pose_rows), ("--pose-hidden", self.pose_hidden),
+                       ("--fusion-skip", self.skip), ("--latent", self.latent)) if on]
+            if changed:
+                raise ValueError(f"--mask-from keeps the checkpoint's networks as they are: leave out "
+                                 f"{', '.join(changed)}")
 
 
 @dataclass(frozen=True)

@@ -286,6 +286,8 @@ def _weigh(cfg: AE3Config, t: dict[str, torch.Tensor]) -> dict[str, torch.Tensor
 def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: torch.device,
               g_init: torch.Generator) -> Job:
     """The grasp-aware AE3 job for :func:`..train.loop.fit` (module docstring)."""
+    if cfg.mask_from:
+        return mask_token_job(cfg, targets, tips, dev)
     ae1, side1 = ckpt.load_component(cfg.ae1, "ae1", {"target": targets.grid_n})
     refuse_classifier(side1, cfg.ae1)
     ae2, side2 = ckpt.load_component(cfg.ae2, "ae2", {"fingertip": tips.grid_n})
@@ -406,6 +408,89 @@ def grasp_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev:
             "training_range": target_range(targets, _target_train_rows(targets, cfg), side1),
             "split_sizes": {f"candidates_{s}": int(len(g.rows(s))) for s in SPLITS}
             | {"positives_train": int(len(pos_tr))}}
+    return Job("ae3", model, trainable, lambda gen, _: tr[torch.randperm(len(tr), generator=gen)], loss, va, info,
+               metrics)
+
+
+_KEPT = ("normalisation", "ae1_sha256", "ae2_sha256", "grasp_aware", "grasps", "pose_path_final_loss",
+         "pose_path_steps", "training_range", "split_sizes")
+"""Sidecar entries a mask token on a trained AE3 (``AE3Config.mask_from``) keeps from that checkpoint."""
+
+
+def mask_token_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays, dev: torch.device) -> Job:
+    """The masked AE3 as a mask token on a trained grasp-aware AE3 (``AE3Config.mask_from``): AE1, AE2, AE3 and
+    the head are the checkpoint's, frozen; only the token (m_T + m_G values, zero at the start) is learnt, on
+    the masked copies' reconstruction and pose terms of the successful triples, the same terms and masks as
+    the whole recipe's. Those terms are also the validation loss (the unmasked loss cannot move)."""
+    from dataclasses import replace
+
+    from ..models import FusionAE
+
+    base, side = ckpt.load_grammarizer(cfg.mask_from)
+    if base.head is None or not side.get("grasp_aware"):
+        raise InputError(f"--mask-from {cfg.mask_from}: not a grasp-aware AE3 (train ae3 --grasps ...)")
+    if base.ae3.config.mask_token:
+        raise InputError(f"--mask-from {cfg.mask_from}: it has a mask token already; give the unmasked AE3")
+    trained = side.get("training", {})
+    for key in ("split_seed", "val_fraction", "test_fraction"):
+        if trained.get(key) != getattr(cfg, key):
+            raise InputError(f"--mask-from {cfg.mask_from} was trained with {key} {trained.get(key)}, this run "
+                             f"has {getattr(cfg, key)}: match it, or the checkpoint's test parts leak")
+    if side.get("grasps") != Path(cfg.grasps).name:
+        raise InputError(f"--mask-from {cfg.mask_from} was trained on {side.get('grasps')}, not "
+                         f"{Path(cfg.grasps).name}: give its grasp dataset (--grasps)")
+    ae1, ae2, head = base.ae1, base.ae2, base.head
+    if ae1.config.grid_n != targets.grid_n or ae2.config.grid_n != tips.grid_n:
+        raise InputError(f"--mask-from {cfg.mask_from} is for {ae1.config.grid_n}^3 targets and "
+                         f"{ae2.config.grid_n}^3 fingertips; the datasets are {targets.grid_n}^3 and {tips.grid_n}^3")
+    ae3 = FusionAE(replace(base.ae3.config, mask_token=True, mask_encoder=cfg.mask_encoder))
+    missing, unexpected = ae3.load_state_dict(base.ae3.state_dict(), strict=False)
+    assert not unexpected and missing[0] == "mask" and all(k.startswith("masked_encoder") for k in missing[1:])
+    for net in (ae1, ae2, ae3, head):
+        net.requires_grad_(False)
+    ae3.mask.requires_grad_(True)
+    if cfg.mask_encoder:  # started where the unmasked encoder is
+        ae3.masked_encoder.load_state_dict(ae3.encoder.state_dict())
+        ae3.masked_encoder.requires_grad_(True)
+        if ae3.config.skip:
+            ae3.masked_encoder_skip.load_state_dict(ae3.encoder_skip.state_dict())
+            ae3.masked_encoder_skip.requires_grad_(True)
+    g = load_grasps(cfg.grasps)
+    check_grasps(g, cfg, targets, tips)
+    va = torch.from_numpy(g.rows("val"))
+    tr = torch.from_numpy(g.rows("train"))
+    tr = tr[g.success[tr].bool()]  # only the positives carry a masked term
+    z_gt = frozen_encodings(ae1, ae2, g, targets, tips)
+    arch, k_g = ae3.config, ae2.config.shape_latent
+    trainable = torch.nn.ModuleDict({"ae3": ae3}).to(dev)
+    model = Grammarizer(ae1, ae2, ae3, head)
+    log.info("mask token%s on %s: %d values learnt, %d training positives; everything else frozen",
+             " and masked encoder" if cfg.mask_encoder else "", cfg.mask_from,
+             sum(p.numel() for p in ae3.parameters() if p.requires_grad), len(tr))
+
+    def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        pos = g.success[rows] > 0.5
+        rows = rows[pos]
+        if not len(rows):
+            zero = ae3.mask.sum() * 0.0
+            return zero, {f"masked_{k}": zero for k in ("recon", "latent_t", "latent_g", "pose")}
+        zgt = z_gt(rows).to(dev)
+        gen = torch.Generator().manual_seed(int(rows.sum()) * 1_000_003 + len(rows))  # from the batch's rows
+        true_pose = ae2.normalise_pose(g.pose[rows].to(dev))
+        mask = draw_masks(len(rows), arch.target_latent, k_g, arch.fingertip_latent, tuple(cfg.mask_schedule),
+                          gen).to(dev)
+        masked = _recon_terms(ae3, ae2, ae3.encode(zgt, mask), zgt, true_pose, cfg.latent_noise, gen, k_g)
+        return sum(_weigh(cfg, masked).values()), {f"masked_{k}": v for k, v in masked.items()}
+
+    val_tip_poses = _fingertip_poses(tips, cfg)["val"]
+
+    @torch.no_grad()
+    def metrics(m: Grammarizer) -> dict:
+        return (grasp_metrics(m, z_gt, g, va) | random_pose_metrics(m.ae2, val_tip_poses)
+                | masked_metrics(m, z_gt, g, va))
+
+    info = {k: side[k] for k in _KEPT if k in side} | {
+        "mask_from": {"file": Path(cfg.mask_from).name, "weights_sha256": side["weights_sha256"]}}
     return Job("ae3", model, trainable, lambda gen, _: tr[torch.randperm(len(tr), generator=gen)], loss, va, info,
                metrics)
 
