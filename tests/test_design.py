@@ -492,3 +492,26 @@ def test_a_masked_encoder_beside_a_trained_ae3_keeps_the_unmasked_path(files, tm
     assert not torch.equal(gz.ae3.encode(z, none), gz.ae3.encode(z))  # a mask given: the masked path
     with pytest.raises(ValueError, match="give --mask-from"):
         AE3Config(out=str(tmp_path / "x"), mask_schedule=MASK_SCHEDULE, mask_encoder=True, **kw)
+
+
+def test_the_masked_recipe_held_to_a_trained_ae3_starts_there_and_logs_what_it_keeps(files, tmp_path):
+    """--mask-from with --mask-distil: AE3 and the head start as the checkpoint's and learn (the whole masked
+    recipe), the autoencoders stay frozen and the keep term is logged beside the masked terms."""
+    from grammargrasp.train import AE3Config, train_ae3
+
+    kw = {k: files["kw"][k] for k in ("data", "fingertips", "grasps", "batch_size", "threads", "bank")}
+    base, _ = ckpt.load_grammarizer(files["plain"].checkpoint)
+    cfg = dict(epochs=2, patience=5, mask_schedule=MASK_SCHEDULE, mask_distil=1.0,
+               mask_from=str(files["plain"].checkpoint), **kw)
+    r = train_ae3(AE3Config(out=str(tmp_path / "dis"), **cfg))
+    gz, side = ckpt.load_grammarizer(r.checkpoint)
+    assert side["mask_from"]["distil"] == 1.0 and gz.ae3.config.mask_token
+    own, theirs = gz.state_dict(), base.state_dict()
+    assert all(torch.equal(own[k], theirs[k]) for k in theirs if k.startswith(("ae1.", "ae2.")))
+    assert any(not torch.equal(own[k], theirs[k]) for k in theirs if k.startswith("ae3.encoder"))
+    header = (tmp_path / "dis" / "log.csv").read_text().splitlines()[0].split(",")
+    assert "train_keep" in header and "val_keep" in header and "train_masked_recon" in header
+    with pytest.raises(ValueError, match="give --mask-from"):
+        AE3Config(out=str(tmp_path / "x"), mask_schedule=MASK_SCHEDULE, mask_distil=1.0, **kw)
+    with pytest.raises(InputError, match="leave out --mask-encoder"):
+        train_ae3(AE3Config(out=str(tmp_path / "y"), mask_encoder=True, **cfg))

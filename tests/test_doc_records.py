@@ -1620,9 +1620,15 @@ def test_the_mask_from_variants_come_from_their_committed_records(tmp_path):
     assert (whole / "records.jsonl").read_text().startswith(first)
     share, force = row(whole)
     assert f"| **{share}** | **{force}** |" in doc
-    for name in ("token", "encoder"):
+    for name in ("token", "encoder", "distil-1"):
         share, force = row(ROOT / "docs" / "data" / "design-compare-val-mask-from" / name)
         assert f"| {share} | {force} |" in doc, name
+    held = json.loads((d / "distil-1" / "eval-val.json").read_text())
+    for key, value in held.items():  # "every unmasked figure stays within 2 points"
+        if isinstance(value, float) and ("accuracy" in key or "iou" in key):
+            assert abs(value - same_day[key]) < 0.02, key
+    assert f"| {100 * held['latent_accuracy']:.1f} % |" in doc
+    assert json.loads((d / "distil-1" / "ae3.json").read_text())["mask_from"]["distil"] == 1.0
     tok = read_records(ROOT / "docs" / "data" / "design-compare-val-mask-from" / "token" / "records.jsonl")
     assert [r["sample"] for r in tok] == [r["sample"] for r in read_records(whole / "records.jsonl")]
     assert {r["settings"]["split"] for r in tok} == {"val"}

@@ -56,6 +56,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--mask-encoder", action="store_true",
                    help="with --mask-from: also learn a second encoder for masked inputs, started as a copy of the "
                    "checkpoint's; the unmasked path stays the checkpoint's exactly")
+    p.add_argument("--mask-distil", type=float, default=0.0, metavar="W",
+                   help="with --mask-from: train the whole masked recipe from the checkpoint, plus W x a term that "
+                   "holds its unmasked encoding and decoding to the checkpoint's (default 0: all but the token frozen)")
     p.add_argument("--mask-weight", type=float, default=0.5,
                    help="weight of the masked copies' terms in the training loss (--mask; default 0.5)")
     p.add_argument("--target-rows", type=int, default=0, metavar="K",
@@ -237,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
                                 pose_rows=args.pose_rows, pose_steps=args.pose_steps,
                                 pose_rows_weight=args.pose_rows_weight, skip=args.fusion_skip,
                                 pose_hidden=args.pose_hidden, mask_from=_mask_from(args),
-                                mask_encoder=args.mask_encoder,
+                                mask_encoder=args.mask_encoder, mask_distil=args.mask_distil,
                                 **({"hidden": _widths(args.fusion_hidden)} if args.fusion_hidden else {}),
                                 **common), train_ae3
     except ValueError as exc:

@@ -211,6 +211,10 @@ class AE3Config(TrainConfig):
     mask_encoder: bool = False
     """With ``mask_from``: also learn a second encoder for masked inputs (``FusionAEConfig.mask_encoder``),
     started as a copy of the checkpoint's; the unmasked path stays the checkpoint's exactly."""
+    mask_distil: float = 0.0
+    """With ``mask_from``: > 0 trains the whole masked recipe from the checkpoint's AE3 and head, plus this weight
+    x a term holding the unmasked encoding and decoding to the checkpoint's (train/grasp.py, ``_distil_job``).
+    0: everything but the token (and ``mask_encoder``) frozen."""
     target_rows: int = 0
     """Grasp-aware only (train/grasp.py): extra targets per batch, drawn from every target sample of the
     split (not only the grasp pairs' few), each beside the F_G and F_p of a successful grasp of the batch;
@@ -262,6 +266,8 @@ class AE3Config(TrainConfig):
             check_schedule(tuple(self.mask_schedule))
             if not self.mask_weight > 0:
                 raise ValueError(f"mask_weight must be > 0, got {self.mask_weight}")
+        if self.mask_distil < 0 or (self.mask_distil and not self.mask_from):
+            raise ValueError("--mask-distil holds a masked AE3 to a trained one: give --mask-from and a weight >= 0")
         if self.mask_encoder and not self.mask_from:
             raise ValueError("--mask-encoder learns a masked path beside a trained AE3: give --mask-from")
         if self.mask_from:

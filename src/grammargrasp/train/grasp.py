@@ -459,11 +459,13 @@ def mask_token_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays,
     check_grasps(g, cfg, targets, tips)
     va = torch.from_numpy(g.rows("val"))
     tr = torch.from_numpy(g.rows("train"))
-    tr = tr[g.success[tr].bool()]  # only the positives carry a masked term
     z_gt = frozen_encodings(ae1, ae2, g, targets, tips)
     arch, k_g = ae3.config, ae2.config.shape_latent
-    trainable = torch.nn.ModuleDict({"ae3": ae3}).to(dev)
     model = Grammarizer(ae1, ae2, ae3, head)
+    if cfg.mask_distil > 0:
+        return _distil_job(cfg, model, g, z_gt, tr, va, tips, side, dev)
+    tr = tr[g.success[tr].bool()]  # only the positives carry a masked term
+    trainable = torch.nn.ModuleDict({"ae3": ae3}).to(dev)
     log.info("mask token%s on %s: %d values learnt, %d training positives; everything else frozen",
              " and masked encoder" if cfg.mask_encoder else "", cfg.mask_from,
              sum(p.numel() for p in ae3.parameters() if p.requires_grad), len(tr))
@@ -491,6 +493,71 @@ def mask_token_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays,
 
     info = {k: side[k] for k in _KEPT if k in side} | {
         "mask_from": {"file": Path(cfg.mask_from).name, "weights_sha256": side["weights_sha256"]}}
+    return Job("ae3", model, trainable, lambda gen, _: tr[torch.randperm(len(tr), generator=gen)], loss, va, info,
+               metrics)
+
+
+def _distil_job(cfg: AE3Config, model: Grammarizer, g: GraspArrays, z_gt, tr: torch.Tensor, va: torch.Tensor,
+                tips: FingertipArrays, side: dict, dev: torch.device) -> Job:
+    """``mask_from`` with ``mask_distil``: the whole masked recipe (unmasked terms, the head, the masked copies),
+    started from the checkpoint's AE3 and head, plus ``mask_distil`` x a term that holds the unmasked encoding
+    and decoding to the checkpoint's frozen copy: the squared distance of z_C to its z_C, and of the decoding
+    of its z_C to its decoding (standardised units). The validation loss is the unmasked recipe's plus that
+    term: early stopping keeps the epoch that moved the unmasked model least for what it learnt."""
+    import copy
+
+    ae2, ae3, head = model.ae2, model.ae3, model.head
+    ref = copy.deepcopy(ae3).requires_grad_(False)
+    ae3.requires_grad_(True)
+    if cfg.mask_encoder:
+        raise InputError("--mask-distil trains AE3's one encoder on the masked copies: leave out --mask-encoder")
+    head.requires_grad_(True)  # (its pose bank is a buffer, kept)
+    arch, k_g = ae3.config, ae2.config.shape_latent
+    trainable = torch.nn.ModuleDict({"ae3": ae3, "head": head}).to(dev)
+    log.info("masked recipe from %s, held to it with weight %g: %d candidates", cfg.mask_from, cfg.mask_distil,
+             len(tr))
+
+    def loss(rows: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        zgt = z_gt(rows).to(dev)
+        succ, qual = g.success[rows].to(dev), g.quality[rows].to(dev)
+        z_c = ae3.encode(zgt)
+        logit, q_hat = head(z_c)
+        parts = {"head": F.binary_cross_entropy_with_logits(logit, succ), "quality": (q_hat - qual).square().mean()}
+        with torch.no_grad():
+            z_ref = ref.encode(zgt)
+            dec_ref = ref.decode_normalised(z_ref)
+        parts["keep"] = (z_c - z_ref).square().mean() + (ae3.decode_normalised(z_ref) - dec_ref).square().mean()
+        total = (cfg.head_weight * parts["head"] + cfg.quality_weight * parts["quality"]
+                 + cfg.mask_distil * parts["keep"])
+        pos = succ > 0.5
+        if pos.any():
+            gen = torch.Generator().manual_seed(int(rows.sum()) * 1_000_003 + len(rows))  # as the whole recipe's
+            true_pose = ae2.normalise_pose(g.pose[rows][pos.cpu()].to(dev))
+            terms = _recon_terms(ae3, ae2, z_c[pos], zgt[pos], true_pose, cfg.latent_noise, gen, k_g)
+            total = total + sum(_weigh(cfg, terms).values())
+            mask = draw_masks(int(pos.sum()), arch.target_latent, k_g, arch.fingertip_latent,
+                              tuple(cfg.mask_schedule), gen).to(dev)
+            masked = _recon_terms(ae3, ae2, ae3.encode(zgt[pos], mask), zgt[pos], true_pose, cfg.latent_noise,
+                                  gen, k_g)
+            if ae3.training:  # validation: the unmasked recipe's loss and the keep term
+                total = total + cfg.mask_weight * sum(_weigh(cfg, masked).values())
+            parts |= terms | {f"masked_{k}": v for k, v in masked.items()}
+        else:
+            zero = z_c.sum() * 0.0
+            parts |= {k: zero for k in ("recon", "latent_t", "latent_g", "pose")}
+            parts |= {f"masked_{k}": zero for k in ("recon", "latent_t", "latent_g", "pose")}
+        return total, parts
+
+    val_tip_poses = _fingertip_poses(tips, cfg)["val"]
+
+    @torch.no_grad()
+    def metrics(m: Grammarizer) -> dict:
+        return (grasp_metrics(m, z_gt, g, va) | random_pose_metrics(m.ae2, val_tip_poses)
+                | masked_metrics(m, z_gt, g, va))
+
+    info = {k: side[k] for k in _KEPT if k in side} | {
+        "mask_from": {"file": Path(cfg.mask_from).name, "weights_sha256": side["weights_sha256"],
+                      "distil": cfg.mask_distil}}
     return Job("ae3", model, trainable, lambda gen, _: tr[torch.randperm(len(tr), generator=gen)], loss, va, info,
                metrics)
 
