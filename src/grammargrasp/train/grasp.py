@@ -484,6 +484,14 @@ def mask_token_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays,
         masked = _recon_terms(ae3, ae2, ae3.encode(zgt, mask), zgt, true_pose, cfg.latent_noise, gen, k_g)
         return sum(_weigh(cfg, masked).values()), {f"masked_{k}": v for k, v in masked.items()}
 
+    return _on_checkpoint_job(cfg, model, trainable, loss, g, z_gt, tr, va, tips, side, {})
+
+
+def _on_checkpoint_job(cfg: AE3Config, model: Grammarizer, trainable: torch.nn.Module, loss, g: GraspArrays,
+                       z_gt, tr: torch.Tensor, va: torch.Tensor, tips: FingertipArrays, side: dict,
+                       about: dict) -> Job:
+    """The Job of a masked AE3 made on a trained one (``mask_from``): the grasp, pose and masked metrics of the
+    whole recipe; the checkpoint's sidecar entries (``_KEPT``) and where it came from (``about`` added)."""
     val_tip_poses = _fingertip_poses(tips, cfg)["val"]
 
     @torch.no_grad()
@@ -492,7 +500,7 @@ def mask_token_job(cfg: AE3Config, targets: TargetArrays, tips: FingertipArrays,
                 | masked_metrics(m, z_gt, g, va))
 
     info = {k: side[k] for k in _KEPT if k in side} | {
-        "mask_from": {"file": Path(cfg.mask_from).name, "weights_sha256": side["weights_sha256"]}}
+        "mask_from": {"file": Path(cfg.mask_from).name, "weights_sha256": side["weights_sha256"], **about}}
     return Job("ae3", model, trainable, lambda gen, _: tr[torch.randperm(len(tr), generator=gen)], loss, va, info,
                metrics)
 
@@ -548,18 +556,7 @@ def _distil_job(cfg: AE3Config, model: Grammarizer, g: GraspArrays, z_gt, tr: to
             parts |= {f"masked_{k}": zero for k in ("recon", "latent_t", "latent_g", "pose")}
         return total, parts
 
-    val_tip_poses = _fingertip_poses(tips, cfg)["val"]
-
-    @torch.no_grad()
-    def metrics(m: Grammarizer) -> dict:
-        return (grasp_metrics(m, z_gt, g, va) | random_pose_metrics(m.ae2, val_tip_poses)
-                | masked_metrics(m, z_gt, g, va))
-
-    info = {k: side[k] for k in _KEPT if k in side} | {
-        "mask_from": {"file": Path(cfg.mask_from).name, "weights_sha256": side["weights_sha256"],
-                      "distil": cfg.mask_distil}}
-    return Job("ae3", model, trainable, lambda gen, _: tr[torch.randperm(len(tr), generator=gen)], loss, va, info,
-               metrics)
+    return _on_checkpoint_job(cfg, model, trainable, loss, g, z_gt, tr, va, tips, side, {"distil": cfg.mask_distil})
 
 
 @torch.no_grad()
