@@ -26,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--environment", help="rh=50,t=20,irr=0,g=9.81 (default: the dataset sample's, else these)")
     p.add_argument("--budget", type=positive_int, default=DESIGN_BUDGET,
                    help=f"candidates to simulate, AE3's proposal included; each is 4 episodes (default "
-                        f"{DESIGN_BUDGET}: under a minute a part on one core, mostly; 40 is the quick look)")
+                        f"{DESIGN_BUDGET}: 1-1.5 min a part on one core; 40 is a 15-second quick look)")
     p.add_argument("--explorer", choices=("power", "cmaes"), default="power",
                    help="explorer over z_C (default power: episodic PoWER; cmaes: CMA-ES)")
     p.add_argument("--seed", type=int, default=0, help="seed of the explorer (default 0)")
