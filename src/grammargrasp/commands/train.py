@@ -50,9 +50,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="probabilities of the masking modes fingertip, fingertip_part, fingertip_pose, "
                    "fingertip_target (implies --mask; default 0.5,0.2,0.2,0.1)")
     p.add_argument("--mask-from", metavar="CHECKPOINT",
-                   help="learn only the mask token on this unmasked grasp-aware AE3 (a path or shipped name, e.g. "
-                   "grasp-aware), everything else frozen, so the unmasked outputs stay the checkpoint's exactly; "
-                   "AE1 and AE2 come from it (--ae1/--ae2 are not used; implies --mask; docs/design.md)")
+                   help="make the masked AE3 on this unmasked grasp-aware AE3 (a path or shipped name, e.g. "
+                   "grasp-aware): by default only the mask token is learnt, everything else frozen, so the unmasked "
+                   "outputs stay the checkpoint's exactly (see --mask-encoder, --mask-distil); AE1 and AE2 come from "
+                   "it (--ae1/--ae2 are not used; implies --mask; docs/design.md)")
     p.add_argument("--mask-encoder", action="store_true",
                    help="with --mask-from: also learn a second encoder for masked inputs, started as a copy of the "
                    "checkpoint's; the unmasked path stays the checkpoint's exactly")
