@@ -515,3 +515,44 @@ def test_the_masked_recipe_held_to_a_trained_ae3_starts_there_and_logs_what_it_k
         AE3Config(out=str(tmp_path / "x"), mask_schedule=MASK_SCHEDULE, mask_distil=1.0, **kw)
     with pytest.raises(InputError, match="leave out --mask-encoder"):
         train_ae3(AE3Config(out=str(tmp_path / "y"), mask_encoder=True, **cfg))
+
+
+def _record(sample: int, design: tuple[float, float], family: tuple[float, float], split: str = "val") -> dict:
+    """A comparison record with the fields `compare.paired` reads: (objective, worst force) of the design and of
+    the best family."""
+    return {"sample": sample, "graspable": True, "class": "chamfer", "best_family": "flat",
+            "settings": {"split": split, "weights": "w"},
+            "design": {"objective": design[0], "holding_force_N": design[1]},
+            "families": {"flat": {"objective": family[0], "holding_force_N": family[1]}}}
+
+
+def test_sign_test_is_the_exact_binomial_tail():
+    from math import comb
+
+    from grammargrasp.design.compare import sign_test
+
+    assert sign_test(0, 0) == 1.0 and sign_test(5, 5) == 1.0
+    assert sign_test(6, 0) == pytest.approx(2 / 64) and sign_test(0, 6) == sign_test(6, 0)
+    assert sign_test(9, 3) == pytest.approx(2 * sum(comb(12, i) for i in range(4)) / 2 ** 12)  # 0.146
+    assert sign_test(10, 0) < 0.05 < sign_test(8, 2)
+
+
+def test_paired_runs_count_each_part_once_and_keep_to_the_shared_graspable_parts():
+    from grammargrasp.design.compare import paired, versus_markdown
+
+    a = [_record(i, (1.2, 1.0), (1.1, 2.0)) for i in range(6)] + [_record(9, (1.0, 9.0), (1.0, 9.0))]
+    b = [_record(i, (1.1, 2.0), (1.1, 2.0)) for i in range(4)] + [_record(4, (1.3, 0.5), (1.1, 2.0)),
+                                                                   _record(5, (1.2, 1.0), (1.1, 2.0))]
+    b.append({**_record(7, (1.0, 1.0), (1.0, 1.0)), "graspable": False})
+    v = paired(a, b)
+    assert (v["parts"], v["only_a"], v["only_b"]) == (6, 1, 0)  # sample 9 is A's alone, 7 is not graspable
+    assert v["higher_objective"] == {"a": 4, "b": 1, "equal": 1, "sign_test_p": pytest.approx(0.375)}
+    assert v["lower_force"] == {"a": 4, "b": 1, "equal": 1, "sign_test_p": pytest.approx(0.375)}
+    assert v["force_saving_a_vs_b"]["value"] == pytest.approx(1 - 6.0 / 9.5)  # A's forces 6 x 1 N, B's 4 x 2 + 0.5 + 1
+    assert v["runs"]["a"]["beats_best_family"] == 6 and v["runs"]["b"]["beats_best_family"] == 2
+    md = versus_markdown(v, ("masked", "token"))
+    assert "| design beats its best family | 6 of 6 | 2 of 6 |" in md and "sign test p = 0.38" in md
+    with pytest.raises(InputError, match="different splits"):
+        paired(a, [_record(0, (1.0, 1.0), (1.0, 1.0), split="test")])
+    with pytest.raises(InputError, match="share no graspable part"):
+        paired(a[:1], b[1:2])

@@ -1640,3 +1640,61 @@ def test_the_mask_from_variants_come_from_their_committed_records(tmp_path):
     tok = read_records(ROOT / "docs" / "data" / "design-compare-val-mask-from" / "token" / "records.jsonl")
     assert [r["sample"] for r in tok] == [r["sample"] for r in read_records(whole / "records.jsonl")]
     assert {r["settings"]["split"] for r in tok} == {"val"}
+
+
+def test_the_48_part_validation_pairing_of_masked_and_token_comes_from_its_records(tmp_path):
+    """docs/design.md, "48 validation parts": both runs extend the 24-part ones byte for byte, the pairing
+    rebuilds from the two records files (through the CLI, as the doc's command does), and the doc's table and
+    text quote it and the two summaries."""
+    import numpy as np
+    from conftest import run_cli
+
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data"
+    held = data / "design-compare-val-mask-from"
+    runs = {"masked": data / "design-compare-val-equal-both48", "token": held / "token48"}
+    before = {"masked": data / "design-compare-val-equal-both24", "token": held / "token"}
+    doc = " ".join((ROOT / "docs" / "design.md").read_text().split())
+    cells = {}
+    for name, d in runs.items():
+        text = (d / "records.jsonl").read_text()
+        assert text.startswith((before[name] / "records.jsonl").read_text()) and len(text.splitlines()) == 48
+        recs = read_records(d / "records.jsonl")
+        assert {(r["settings"]["split"], r["settings"]["design_budget"]) for r in recs} == {("val", 320)}
+        a = report(recs, tmp_path / name)["groups"]["all"]
+        assert (tmp_path / name / "compare.md").read_text() == (d / "compare.md").read_text()
+        wins = [r["design"]["objective"] > r["families"][r["best_family"]]["objective"] for r in recs]
+        b, f = a["beats_best_family"], a["force_saving_vs_best_family"]
+        dz = np.array([r["design"]["holding_force_N"] for r in recs])
+        fz = np.array([r["families"][r["best_family"]]["holding_force_N"] for r in recs])
+        t = [json.loads(line)["design_s"] for line in (d / "timings.jsonl").read_text().splitlines()[24:]]
+        cells[name] = [f"{sum(wins)} of 48: {100 * b['value']:.1f} % [{100 * b['ci95_low']:.1f} %, "
+                       f"{100 * b['ci95_high']:.1f} %]", f"{sum(wins[24:])} of 24",
+                       f"{a['mean_force_design_N']:.2f} / {a['mean_force_best_family_N']:.2f} N: "
+                       f"{100 * f['value']:.1f} % less [{100 * f['ci95_low']:.1f} %, {100 * f['ci95_high']:.1f} %]",
+                       f"{int((dz < fz).sum())} of 48 parts (median ratio {np.median(dz / fz):.2f})",
+                       f"{np.mean(t):.0f} s a part ({min(t):.0f}-{max(t):.0f} s)"]
+        assert f["value"] < 0.2  # the force goal's point estimate is missed on validation by both
+    for i, label in enumerate(("design beats its best family", "the new 24 parts alone",
+                               "mean worst force: design / best family", "design's worst force below the best "
+                               "family's", "the design's search, new parts, 2 workers alone")):
+        assert f"| {label} | {cells['masked'][i]} | {cells['token'][i]} |" in doc, label
+    proc = run_cli("design-compare", "--versus", str(runs["masked"] / "records.jsonl"),
+                   str(runs["token"] / "records.jsonl"), "--out", str(tmp_path / "v"))
+    assert proc.returncode == 0, proc.stderr
+    committed = held / "versus48"
+    assert (tmp_path / "v" / "versus.md").read_text() == (committed / "versus.md").read_text()
+    v = json.loads((committed / "versus.json").read_text())
+    got = json.loads((tmp_path / "v" / "versus.json").read_text())
+    assert {k: x for k, x in got.items() if k != "records"} == {k: x for k, x in v.items() if k != "records"}
+    o, lf, s = v["higher_objective"], v["lower_force"], v["force_saving_a_vs_b"]
+    assert o["sign_test_p"] > 0.05  # the rule fixed beforehand: masked not significantly better
+    assert (f"each has the higher objective on {o['a']} parts ({o['equal']} equal; sign test p = "
+            f"{o['sign_test_p']:.2f}), and the lower worst force on {lf['a']} (p = {lf['sign_test_p']:.2f})") in doc
+    assert o["a"] == o["b"] and lf["a"] == lf["b"]
+    assert (f"`masked`'s mean worst force is {100 * s['value']:.1f} % lower than the token's, with an interval of "
+            f"{100 * s['ci95_low']:.1f} % to {100 * s['ci95_high']:.1f} %") in doc
+    bad = run_cli("design-compare", "--versus", str(runs["masked"] / "records.jsonl"),
+                  str(data / "design-compare-test-equal-both48" / "records.jsonl"), "--out", str(tmp_path / "x"))
+    assert bad.returncode == 2 and "different splits" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

@@ -38,15 +38,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=positive_int, default=2, help="parts in parallel processes (default 2)")
     p.add_argument("--report", nargs="+", type=Path, metavar="RECORDS.jsonl",
                    help="only rebuild summary.json and compare.md from these records (no search)")
+    p.add_argument("--versus", nargs=2, type=Path, metavar=("A.jsonl", "B.jsonl"),
+                   help="compare two runs' records part by part (e.g. two --weights on the same split and parts): "
+                        "sign tests on the design's objective and worst force, A's force saving against B's with "
+                        "a 95 %% interval; writes versus.md and versus.json into --out (no search)")
     p.add_argument("--out", type=Path, default=Path("runs/design-compare"), help="output folder")
     p.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ..design.compare import CompareConfig, read_records, report, run_compare
+    from ..design.compare import CompareConfig, read_records, report, run_compare, versus
     from ..design.search import DesignConfig
     from ..errors import InputError
 
+    if args.versus:
+        if args.report or args.targets:
+            raise InputError("--versus compares two runs' records: leave out --report, --targets and --fingertips")
+        v = versus(*args.versus, args.out)
+        o, f = v["higher_objective"], v["lower_force"]
+        print(f"{v['parts']} shared {v['split']} part(s): A's design has the higher objective on {o['a']}, B's on "
+              f"{o['b']} (sign test p = {o['sign_test_p']:.2f}); the lower worst force on {f['a']} against {f['b']} "
+              f"(p = {f['sign_test_p']:.2f})")
+        print(f"wrote {args.out / 'versus.md'}, {args.out / 'versus.json'}")
+        return 0
     if args.report:
         records = [r for path in args.report for r in read_records(path)]
         if not records:

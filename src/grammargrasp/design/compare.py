@@ -295,3 +295,94 @@ def report(records: list[dict], out: str | Path) -> dict:
     write_json(out / "summary.json", s, indent=2)
     write_text(out / "compare.md", report_markdown(s))
     return s
+
+
+def sign_test(wins: int, losses: int) -> float:
+    """Two-sided exact sign test: the chance of a split at least this uneven if each differing part went either
+    way with probability 1/2 (ties are left out before calling)."""
+    from math import comb
+
+    n, k = wins + losses, min(wins, losses)
+    if n == 0:
+        return 1.0
+    return float(min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2 ** n))
+
+
+def paired(a: list[dict], b: list[dict], seed: int = 0, n_boot: int = 2000) -> dict:
+    """Two comparison runs on the same parts (two weights, budgets or explorers), part by part: how often each
+    design has the higher objective and the lower worst force (exact sign tests over the parts that differ),
+    the saving of A's mean worst force against B's with a 95 % bootstrap interval over parts, and each run's
+    share of parts beating its own best family, all over the graspable parts the two runs share."""
+    from ..explore.survival import cluster_bootstrap_ratio
+
+    ra = {r["sample"]: r for r in a if r.get("graspable")}
+    rb = {r["sample"]: r for r in b if r.get("graspable")}
+    splits = {r["settings"]["split"] for r in [*ra.values(), *rb.values()]}
+    if len(splits) > 1:
+        raise InputError(f"the two runs compare different splits ({', '.join(sorted(splits))}): give two runs of "
+                         "one split")
+    common = sorted(set(ra) & set(rb))
+    if not common:
+        raise InputError("the two runs share no graspable part: run both on the same --split and --parts")
+
+    def counts(key: str, lower: bool) -> dict:
+        x = np.array([ra[s]["design"][key] for s in common])
+        y = np.array([rb[s]["design"][key] for s in common])
+        a_wins, b_wins = int(((x < y) if lower else (x > y)).sum()), int(((y < x) if lower else (y > x)).sum())
+        return {"a": a_wins, "b": b_wins, "equal": len(common) - a_wins - b_wins,
+                "sign_test_p": sign_test(a_wins, b_wins)}
+
+    rng = np.random.default_rng(seed)
+    pairs = {str(s): [(rb[s]["design"]["holding_force_N"], ra[s]["design"]["holding_force_N"])] for s in common}
+    saving = cluster_bootstrap_ratio(pairs, rng, n_boot).to_dict()
+    saving["parts"] = saving.pop("pairs")
+    runs = {}
+    for name, r in (("a", ra), ("b", rb)):
+        rs = [r[s] for s in common]
+        runs[name] = {"weights": sorted({x["settings"]["weights"] for x in rs}),
+                      "beats_best_family": sum(x["design"]["objective"] > x["families"][x["best_family"]]["objective"]
+                                               for x in rs),
+                      "mean_force_design_N": _mean([x["design"]["holding_force_N"] for x in rs]),
+                      "mean_force_best_family_N": _mean([x["families"][x["best_family"]]["holding_force_N"]
+                                                         for x in rs]),
+                      "mean_objective_design": _mean([x["design"]["objective"] for x in rs])}
+    return {"parts": len(common), "split": splits.pop(), "only_a": len(set(ra) - set(rb)),
+            "only_b": len(set(rb) - set(ra)), "higher_objective": counts("objective", lower=False),
+            "lower_force": counts("holding_force_N", lower=True), "force_saving_a_vs_b": saving, "runs": runs}
+
+
+def versus_markdown(v: dict, names: tuple[str, str] = ("A", "B")) -> str:
+    """The paired comparison as a short table (docs/design.md shows one)."""
+    a, b = names
+    o, f, s = v["higher_objective"], v["lower_force"], v["force_saving_a_vs_b"]
+    lines = [f"{v['parts']} graspable {v['split']} part(s) in both runs (only in {a}: {v['only_a']}, only in {b}: "
+             f"{v['only_b']}).", "", f"| | {a} | {b} |", "| --- | --- | --- |"]
+    for label, key, fmt in (("weights", "weights", lambda x: ", ".join(x)),
+                            ("design beats its best family", "beats_best_family", lambda x: f"{x} of {v['parts']}"),
+                            ("mean worst force: design / best family, N", None, None),
+                            ("mean objective of the design", "mean_objective_design", lambda x: f"{x:.3f}")):
+        if key is None:
+            cells = [f"{r['mean_force_design_N']:.2f} / {r['mean_force_best_family_N']:.2f}"
+                     for r in (v["runs"]["a"], v["runs"]["b"])]
+        else:
+            cells = [fmt(v["runs"][k][key]) for k in ("a", "b")]
+        lines.append(f"| {label} | {cells[0]} | {cells[1]} |")
+    lines += ["", f"Part by part: {a}'s design has the higher objective on {o['a']}, {b}'s on {o['b']}, equal on "
+              f"{o['equal']} (sign test p = {o['sign_test_p']:.2f}); the lower worst force on {f['a']} against "
+              f"{f['b']}, equal on {f['equal']} (p = {f['sign_test_p']:.2f}). {a}'s mean worst force is "
+              f"{_iv(s)} lower than {b}'s (95 % bootstrap interval over parts, 2,000 draws)."]
+    return "\n".join(lines) + "\n"
+
+
+def versus(a_path: str | Path, b_path: str | Path, out: str | Path) -> dict:
+    """Write ``versus.json`` and ``versus.md`` for two runs' records into ``out``; -> the comparison."""
+    a, b = read_records(a_path), read_records(b_path)
+    for p, r in ((a_path, a), (b_path, b)):
+        if not r:
+            raise InputError(f"no records in {p}: give the records.jsonl of a design-compare run")
+    v = paired(a, b)
+    v["records"] = {"a": str(a_path), "b": str(b_path)}
+    out = Path(out)
+    write_json(out / "versus.json", v, indent=2)
+    write_text(out / "versus.md", versus_markdown(v))
+    return v
