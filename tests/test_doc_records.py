@@ -1411,12 +1411,12 @@ def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records
     assert ev["split"] == "test" and side["architecture"]["grid_n"] == 32 and "iou" in ev
     log = [r.split(",") for r in (d / "log.csv").read_text().splitlines()[1:]]
     losses = [float(r[2]) for r in log]
-    assert (side["epoch"], len(log)) == (15, 15) and losses.index(min(losses)) + 1 == side["epoch"]
+    assert (side["epoch"], len(log)) == (21, 22) and losses.index(min(losses)) + 1 == side["epoch"]
     doc = (ROOT / "docs" / "autoencoders.md").read_text()
     assert ablation_table(folder, "ae1") in doc
     flat = " ".join(doc.split())
     assert "its validation loss: " + ", ".join(f"{v:.2f}" for v in losses) + " (" in flat
-    assert (f"**After 15 epochs (the best of 15) the probe reads {100 * ev['probe_class_accuracy']:.1f} %** of the "
+    assert (f"**After 21 epochs (the best of 22) the probe reads {100 * ev['probe_class_accuracy']:.1f} %** of the "
             f"{ev['n_samples']:,} held-out samples (its own head {100 * ev['class_head_accuracy']:.1f} %;") in flat
     weakest = sorted(ev["class_head_accuracy_by_class"].items(), key=lambda kv: kv[1])[:4]
     assert "Weakest classes: " + ", ".join(f"{c} {a:.2f}" for c, a in weakest[:3]) in flat
@@ -1426,16 +1426,24 @@ def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records
             f"{ev['feature_iou']:.3f}, mass {100 * ev['mass_rel_error']:.1f} %, "
             f"COM {ev['com_error_mm']:.2f} mm") in flat
     assert f"the box-fill margin at {ev['iou_above_bbox_fill']:.4f}" in flat and ev["iou_above_bbox_fill"] >= 0.08
-    at5, at10, at13 = (json.loads((d / f"eval-epoch{n}.json").read_text()) for n in (5, 10, 13))
-    assert (f"after 5 epochs {100 * at5['probe_class_accuracy']:.1f} %, after 10 "
-            f"{100 * at10['probe_class_accuracy']:.1f} %, after 13 {100 * at13['probe_class_accuracy']:.1f} %") in flat
-    for n, e in ((5, at5), (10, at10), (13, at13)):
+    earlier = {n: json.loads((d / f"eval-epoch{n}.json").read_text()) for n in (5, 10, 13, 15)}
+    assert ("after 5 epochs " + ", ".join(f"{'after ' if n > 5 else ''}{'' if n == 5 else f'{n} '}"
+                                          f"{100 * e['probe_class_accuracy']:.1f} %" for n, e in earlier.items())
+            + ")") in flat
+    for n, e in earlier.items():
         assert (f"after {n} {'epochs ' if n == 5 else ''}{e['iou']:.3f}, +{e['iou_above_bbox_fill']:.3f}, "
                 f"{e['feature_iou']:.3f}, {100 * e['mass_rel_error']:.1f} %, {e['com_error_mm']:.2f}") in flat, n
-    assert at13["iou_above_bbox_fill"] < 0.08  # the goal was crossed between the two scorings
-    assert (ev["probe_class_accuracy"] > at13["probe_class_accuracy"] > at10["probe_class_accuracy"]
-            > at5["probe_class_accuracy"]
-            and ev["feature_iou"] > at13["feature_iou"] > at10["feature_iou"] > at5["feature_iou"])
+    assert earlier[13]["iou_above_bbox_fill"] < 0.08 <= earlier[15]["iou_above_bbox_fill"]  # crossed between them
+    scores = [*earlier.values(), ev]  # each scoring above the one before
+    for key in ("probe_class_accuracy", "feature_iou"):
+        assert all(a[key] < b[key] for a, b in zip(scores[:-1], scores[1:], strict=True)), key
+    assert (f"the probe's 90 % and the feature IoU's 0.70 are not yet, {100 * (0.9 - ev['probe_class_accuracy']):.1f} "
+            f"points and {0.7 - ev['feature_iou']:.3f} short") in flat
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert (f"after {side['epoch']} of up to 40 epochs so far, reads the class linearly from z_T on "
+            f"{100 * ev['probe_class_accuracy']:.1f} % of held-out samples (goal 90 %) at IoU {ev['iou']:.3f}, "
+            f"{ev['iou_above_bbox_fill']:.3f} above the box fill, feature IoU {ev['feature_iou']:.3f}, mass error "
+            f"{100 * ev['mass_rel_error']:.1f} % and COM error {ev['com_error_mm']:.2f} mm") in readme
     before = json.loads((ROOT / "docs" / "data" / "ablation-ae1-fn100-32" / "strided-fw4-cls1-32" / "eval.json")
                         .read_text())
     assert ev["probe_class_accuracy"] > before["probe_class_accuracy"]
