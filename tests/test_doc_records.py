@@ -1401,7 +1401,8 @@ def test_the_symmetries_raise_the_class_ceiling_past_twice_the_parts():
 def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records():
     """docs/autoencoders.md, AE1 with the class term and the symmetries on 24,000 parts at 32^3: the table is
     rebuilt from the records, the text quotes the committed evaluation of the epoch the sidecar names (the best
-    of those run), the earlier chunks' scores beside it, and the validation losses it lists are the log's."""
+    of those run), every earlier scoring beside it, the goals it meets and misses, and the validation losses it
+    lists are the log's."""
     from grammargrasp.report import ablation_table
 
     folder = ROOT / "docs" / "data" / "ablation-ae1-fn100-24k-32-sym"
@@ -1411,36 +1412,56 @@ def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records
     assert ev["split"] == "test" and side["architecture"]["grid_n"] == 32 and "iou" in ev
     log = [r.split(",") for r in (d / "log.csv").read_text().splitlines()[1:]]
     losses = [float(r[2]) for r in log]
-    assert (side["epoch"], len(log)) == (21, 22) and losses.index(min(losses)) + 1 == side["epoch"]
+    best, run = side["epoch"], len(log)
+    assert losses.index(min(losses)) + 1 == best
+    earlier = {int(p.stem.removeprefix("eval-epoch")): json.loads(p.read_text()) for p in d.glob("eval-epoch*.json")}
+    earlier = dict(sorted(earlier.items()))
+    assert len(earlier) >= 4 and max(earlier) < best
     doc = (ROOT / "docs" / "autoencoders.md").read_text()
     assert ablation_table(folder, "ae1") in doc
     flat = " ".join(doc.split())
     assert "its validation loss: " + ", ".join(f"{v:.2f}" for v in losses) + " (" in flat
-    assert (f"**After 21 epochs (the best of 22) the probe reads {100 * ev['probe_class_accuracy']:.1f} %** of the "
-            f"{ev['n_samples']:,} held-out samples (its own head {100 * ev['class_head_accuracy']:.1f} %;") in flat
+    first = min(earlier)
+    assert (f"**After {best} epochs (the best of {run}) the probe reads {100 * ev['probe_class_accuracy']:.1f} %** "
+            f"of the {ev['n_samples']:,} held-out samples (its own head {100 * ev['class_head_accuracy']:.1f} %; "
+            + ", ".join(f"after {n} {'epochs ' if n == first else ''}{100 * e['probe_class_accuracy']:.1f} %"
+                        for n, e in earlier.items()) + ")") in flat
     weakest = sorted(ev["class_head_accuracy_by_class"].items(), key=lambda kv: kv[1])[:4]
     assert "Weakest classes: " + ", ".join(f"{c} {a:.2f}" for c, a in weakest[:3]) in flat
     assert f"and {weakest[3][0]} {weakest[3][1]:.2f}" in flat
     assert f"the probe scores {100 * ev['probe_train_accuracy']:.1f} % on the training latents" in flat
     assert (f"IoU {ev['iou']:.3f}, {ev['iou_above_bbox_fill']:.3f} above the box fill, feature IoU "
             f"{ev['feature_iou']:.3f}, mass {100 * ev['mass_rel_error']:.1f} %, "
-            f"COM {ev['com_error_mm']:.2f} mm") in flat
-    assert f"the box-fill margin at {ev['iou_above_bbox_fill']:.4f}" in flat and ev["iou_above_bbox_fill"] >= 0.08
-    earlier = {n: json.loads((d / f"eval-epoch{n}.json").read_text()) for n in (5, 10, 13, 15)}
-    assert ("after 5 epochs " + ", ".join(f"{'after ' if n > 5 else ''}{'' if n == 5 else f'{n} '}"
-                                          f"{100 * e['probe_class_accuracy']:.1f} %" for n, e in earlier.items())
-            + ")") in flat
-    for n, e in earlier.items():
-        assert (f"after {n} {'epochs ' if n == 5 else ''}{e['iou']:.3f}, +{e['iou_above_bbox_fill']:.3f}, "
-                f"{e['feature_iou']:.3f}, {100 * e['mass_rel_error']:.1f} %, {e['com_error_mm']:.2f}") in flat, n
+            f"COM {ev['com_error_mm']:.2f} mm (" + "; ".join(
+                f"after {n} {'epochs ' if n == first else ''}{e['iou']:.3f}, +{e['iou_above_bbox_fill']:.3f}, "
+                f"{e['feature_iou']:.3f}, {100 * e['mass_rel_error']:.1f} %, {e['com_error_mm']:.2f} mm"
+                for n, e in earlier.items()) + ")") in flat
     assert earlier[13]["iou_above_bbox_fill"] < 0.08 <= earlier[15]["iou_above_bbox_fill"]  # crossed between them
-    scores = [*earlier.values(), ev]  # each scoring above the one before
-    for key in ("probe_class_accuracy", "feature_iou"):
-        assert all(a[key] < b[key] for a, b in zip(scores[:-1], scores[1:], strict=True)), key
-    assert (f"the probe's 90 % and the feature IoU's 0.70 are not yet, {100 * (0.9 - ev['probe_class_accuracy']):.1f} "
-            f"points and {0.7 - ev['feature_iou']:.3f} short") in flat
+    scores = [*earlier.values(), ev]
+    probes = [e["probe_class_accuracy"] for e in scores]
+    assert probes == sorted(probes), "the text says the probe rose at every scoring"
+    # The goals: the four the records meet are named with the box-fill margin, the rest with their shortfall.
+    assert ev["iou"] >= 0.9 and ev["mass_rel_error"] <= 0.03 and ev["com_error_mm"] <= 2
+    assert f"the box-fill margin at {ev['iou_above_bbox_fill']:.4f}" in flat and ev["iou_above_bbox_fill"] >= 0.08
+    probe_met, feature_met = ev["probe_class_accuracy"] >= 0.9, ev["feature_iou"] >= 0.7
+    if not probe_met and not feature_met:
+        short = 100 * (0.9 - ev["probe_class_accuracy"])
+        assert (f"the probe's 90 % and the feature IoU's 0.70 are not yet, {short:.1f} points and "
+                f"{0.7 - ev['feature_iou']:.3f} short") in flat
+    elif probe_met and not feature_met:
+        assert (f"the probe at {100 * ev['probe_class_accuracy']:.1f} %); the feature IoU's 0.70 is not, "
+                f"{0.7 - ev['feature_iou']:.3f} short") in flat
+    else:
+        assert feature_met and f"the feature IoU at {ev['feature_iou']:.3f}" in flat
+    # The trend since epoch 21: what the probe gained an epoch, and the band the feature IoU stayed in.
+    late = {n: e for n, e in [*earlier.items(), (best, ev)] if n >= 21}
+    f_iou = [e["feature_iou"] for e in late.values()]
+    gain = 100 * (ev["probe_class_accuracy"] - late[21]["probe_class_accuracy"])
+    assert (f"- From epoch 21 to {best} the validation loss fell {losses[20] - losses[best - 1]:.3f} and the probe "
+            f"rose {gain:.1f} points ({gain / (best - 21):.2f} an epoch), while over the {len(late)} scorings of those "
+            f"epochs the feature IoU stayed between {min(f_iou):.3f} and {max(f_iou):.3f}") in flat
     readme = " ".join((ROOT / "README.md").read_text().split())
-    assert (f"after {side['epoch']} of up to 40 epochs so far, reads the class linearly from z_T on "
+    assert (f"after {best} of up to 40 epochs so far, reads the class linearly from z_T on "
             f"{100 * ev['probe_class_accuracy']:.1f} % of held-out samples (goal 90 %) at IoU {ev['iou']:.3f}, "
             f"{ev['iou_above_bbox_fill']:.3f} above the box fill, feature IoU {ev['feature_iou']:.3f}, mass error "
             f"{100 * ev['mass_rel_error']:.1f} % and COM error {ev['com_error_mm']:.2f} mm") in readme
