@@ -564,3 +564,59 @@ def test_rotation_is_ae2s_option_only() -> None:
                               class_weight=0.0, rotation="6d")
     with pytest.raises(InputError, match="--rotation sets AE2's pose decoder: give it to train ae2"):
         train_cmd.run(args)
+
+
+def test_init_from_starts_a_new_run_at_the_checkpoints_weights(data: dict[str, Path], tmp_path: Path) -> None:
+    """--init-from: the warm-started model is the checkpoint's, weights and normalisation; the run records it,
+    trains on from there (its first epoch scores below the checkpoint's third) under its own schedule, and resumes."""
+    from grammargrasp.models import fresh_model
+    from grammargrasp.train.jobs import warm_start
+
+    kw = dict(data=str(data["targets"]), latent=6, patience=50, **TINY)
+    first = train_ae1(AE1Config(out=str(tmp_path / "first"), epochs=6, **kw))
+    arch = ckpt.read_sidecar(first.checkpoint)["architecture"]
+    fresh = fresh_model(TargetAEConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in arch.items()}),
+                        torch.Generator().manual_seed(1))
+    record = warm_start(fresh, "ae1", str(tmp_path / "first"))
+    saved = load_file(first.checkpoint)
+    assert saved.keys() == fresh.state_dict().keys()
+    assert all(torch.equal(saved[k], v) for k, v in fresh.state_dict().items())  # vector_mean/std included
+    assert record["init_from"]["weights_sha256"] == ckpt.read_sidecar(first.checkpoint)["weights_sha256"]
+
+    tail = dict(kw, lr=3e-4, lr_schedule="cosine", init_from=str(tmp_path / "first"))
+    warm = train_ae1(AE1Config(out=str(tmp_path / "tail"), epochs=2, **tail))
+    val = {name: [float(r.split(",")[2]) for r in (tmp_path / name / "log.csv").read_text().splitlines()[1:]]
+           for name in ("first", "tail")}
+    assert val["tail"][0] < val["first"][2] < val["first"][0]  # a fresh run with this seed is "first"
+    side = ckpt.read_sidecar(warm.checkpoint)
+    assert side["init_from"]["epoch"] == first.best_epoch and side["training"]["init_from"] == tail["init_from"]
+    assert side["normalisation"]["vector_mean"] == ckpt.read_sidecar(first.checkpoint)["normalisation"]["vector_mean"]
+    again = train_ae1(AE1Config(out=str(tmp_path / "tail"), epochs=2, **tail), resume=True)  # nothing left to run
+    assert again.epochs_run == 2 and load_file(again.checkpoint).keys() == saved.keys()
+
+
+def test_init_from_refuses_another_architecture_a_missing_checkpoint_and_ae3(data: dict[str, Path],
+                                                                             tmp_path: Path) -> None:
+    kw = dict(data=str(data["targets"]), latent=6, epochs=1, **TINY)
+    train_ae1(AE1Config(out=str(tmp_path / "a"), **kw))
+    with pytest.raises(InputError, match=r"differs from this run's in latent \(6 there, 5 here\)"):
+        train_ae1(AE1Config(out=str(tmp_path / "b"), init_from=str(tmp_path / "a"), **{**kw, "latent": 5}))
+    with pytest.raises(InputError, match="no such checkpoint"):
+        train_ae1(AE1Config(out=str(tmp_path / "c"), init_from=str(tmp_path / "nothing"), **kw))
+    assert not (tmp_path / "b" / "ae1.safetensors").exists() and not (tmp_path / "c").exists()
+    parser = argparse.ArgumentParser()
+    train_cmd.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--init-from", "x"])
+    with pytest.raises(InputError, match="--init-from starts AE1 or AE2"):
+        train_cmd.run(args)
+
+
+def test_an_ae2_warm_starts_from_the_ae2_inside_an_ae3_checkpoint() -> None:
+    from grammargrasp.train.jobs import warm_start
+
+    shipped = Path(ckpt.__file__).parent / "weights" / "ae3.safetensors"
+    model, side = ckpt.load_model(shipped, "ae3")
+    fresh = ckpt.build_model("ae2", side["architecture"]["ae2"])
+    warm_start(fresh, "ae2", str(shipped))
+    assert all(torch.equal(a, b) for a, b in zip(fresh.state_dict().values(), model.ae2.state_dict().values(),
+                                                 strict=True))

@@ -132,6 +132,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--out", help="run folder (default runs/MODEL)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last epoch")
+    p.add_argument("--init-from", metavar="CHECKPOINT", default="",
+                   help="ae1 / ae2: start from this checkpoint's weights (a run folder or weights file of the same "
+                        "kind and architecture, or an AE3 checkpoint for its AE1 / AE2) with a fresh optimiser and "
+                        "this run's --lr, --lr-schedule and --epochs, in a new --out: a fine-tuning stage, e.g. a "
+                        "cosine tail after a constant-rate run (default: weights drawn from --seed)")
     p.add_argument("--json", help="write the result as JSON here")
     p.set_defaults(func=run)
 
@@ -190,7 +195,8 @@ def run(args: argparse.Namespace) -> int:
 
     common = dict(out=args.out or f"runs/{args.model}", epochs=args.epochs, batch_size=args.batch_size,
                   latent=args.latent, lr=args.lr, seed=args.seed, patience=args.patience,
-                  threads=args.threads, device=args.device, lr_schedule=args.lr_schedule)
+                  threads=args.threads, device=args.device, lr_schedule=args.lr_schedule,
+                  init_from=args.init_from)
     voxel = dict(norm=args.norm, block=args.block, downsample=args.downsample,
                  **({"channels": _channels(args.channels)} if args.channels else {}))
     if args.model == "ae3" and (args.channels or (args.norm, args.block, args.downsample) != (

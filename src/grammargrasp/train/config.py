@@ -43,6 +43,12 @@ class TrainConfig:
     down to ``lr``/25e4). A function of the step alone, so a resumed run keeps it; ``--epochs`` then
     fixes the schedule and may not change on resume."""
 
+    init_from: str = ""
+    """AE1 / AE2 only (``--init-from``): start from the weights of this checkpoint (a run folder or weights
+    file of the same kind and architecture, or an AE3 checkpoint for the AE1 / AE2 it holds), normalisation
+    included, with a fresh optimiser and this run's ``lr``, schedule and epochs: a fine-tuning stage such as a
+    cosine tail after a constant-rate run. Empty: weights drawn from ``seed`` (the paper's)."""
+
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "patience"):
             if getattr(self, name) < 1:
@@ -266,6 +272,9 @@ class AE3Config(TrainConfig):
             check_schedule(tuple(self.mask_schedule))
             if not self.mask_weight > 0:
                 raise ValueError(f"mask_weight must be > 0, got {self.mask_weight}")
+        if self.init_from:
+            raise ValueError("--init-from starts AE1 or AE2 from a checkpoint; AE3 takes its AE1 and AE2 from --ae1 "
+                             "and --ae2, and a trained AE3 from --mask-from")
         if self.mask_distil < 0 or (self.mask_distil and not self.mask_from):
             raise ValueError("--mask-distil holds a masked AE3 to a trained one: give --mask-from and a weight >= 0")
         if self.mask_encoder and not self.mask_from:

@@ -106,6 +106,27 @@ def class_labels(data: TargetArrays) -> torch.Tensor:
     return torch.from_numpy(label)
 
 
+def warm_start(model: torch.nn.Module, kind: str, path: str) -> dict:
+    """``--init-from``: copy the weights and normalisation of checkpoint ``path`` into the fresh ``model`` of
+    ``kind`` ("ae1" or "ae2"), refused unless the architectures agree. -> what the sidecar records of it
+    ({} without ``path``)."""
+    if not path:
+        return {}
+    if not Path(path).exists():
+        raise InputError(f"--init-from {path}: no such checkpoint; give a run folder or weights file of {kind} "
+                         "(or of an AE3, which holds AE1 and AE2)")
+    source, side = ckpt.load_component(path, kind)
+    have, want = ckpt.architecture_of(kind, source), ckpt.architecture_of(kind, model)
+    differ = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+    if differ:
+        raise InputError(f"--init-from {path}: its {kind} differs from this run's in "
+                         + ", ".join(f"{k} ({have.get(k)} there, {want.get(k)} here)" for k in differ)
+                         + "; give the flags it was trained with (its config.json)")
+    model.load_state_dict(source.state_dict(), strict=True)
+    return {"init_from": {"path": str(path), "weights_sha256": side["weights_sha256"],
+                          "epoch": side.get("epoch")}}
+
+
 def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torch.Generator) -> Job:
     from ..features import CLASS_NAMES
 
@@ -122,6 +143,8 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
                          "logarithm: train without --log-scales, or rebuild the set with `grammargrasp data targets`")
     mean, std = standardiser(model.vector_features(p_tr, e_tr))
     model.set_normalisation(mean, std, standardiser(torch.cat([p_tr, e_tr], dim=1))[1])
+    start = warm_start(model, "ae1", cfg.init_from)
+    mean, std = model.vector_mean.clone(), model.vector_std.clone()  # the checkpoint's after a warm start
     model.to(dev)
     pw = _pos_weight(cfg.pos_weight, data.voxels, tr)
     removed = removed_material(data) if cfg.feature_weight > 0 else None
@@ -158,7 +181,7 @@ def _ae1_job(cfg: AE1Config, data: TargetArrays, dev: torch.device, g_init: torc
                 {"normalisation": {"vector_mean": mean.tolist(), "vector_std": std.tolist(),
                                    "log_columns": list(LOG_COLUMNS) if cfg.log_scales else []},
                  "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()},
-                 "training_range": target_range(data, tr)},
+                 "training_range": target_range(data, tr), **start},
                 metrics)
 
 
@@ -169,8 +192,9 @@ def _ae2_job(cfg: AE2Config, data: FingertipArrays, dev: torch.device, g_init: t
                                           channels=cfg.channels, hidden=cfg.hidden, norm=cfg.norm,
                                           block=cfg.block, downsample=cfg.downsample, rotation=cfg.rotation),
                          g_init)
-    mean, std = standardiser(data.pose[tr, :3])
-    model.set_normalisation(mean, std)
+    model.set_normalisation(*standardiser(data.pose[tr, :3]))
+    start = warm_start(model, "ae2", cfg.init_from)
+    mean, std = model.position_mean.clone(), model.position_std.clone()  # the checkpoint's after a warm start
     model.to(dev)
     pw = _pos_weight(cfg.pos_weight, data.design_voxels, torch.unique(data.design_index_t[tr]))
 
@@ -180,7 +204,7 @@ def _ae2_job(cfg: AE2Config, data: FingertipArrays, dev: torch.device, g_init: t
 
     return Job("ae2", model, model, lambda g, _: tr[torch.randperm(len(tr), generator=g)], loss, va,
                 {"normalisation": {"position_mean": mean.tolist(), "position_std": std.tolist()},
-                 "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()}},
+                 "pos_weight": pw, "split_sizes": {k: len(v) for k, v in sp.items()}, **start},
                 lambda m: evaluate_ae2(m, data.voxels(va), data.pose[va]))
 
 
