@@ -1451,15 +1451,18 @@ def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records
     elif probe_met and not feature_met:
         assert (f"the probe at {100 * ev['probe_class_accuracy']:.1f} %); the feature IoU's 0.70 is not, "
                 f"{0.7 - ev['feature_iou']:.3f} short") in flat
+    elif feature_met and not probe_met:
+        assert (f"COM, the feature IoU at {ev['feature_iou']:.3f}); the probe's 90 % is not, "
+                f"{100 * (0.9 - ev['probe_class_accuracy']):.1f} points short") in flat
     else:
-        assert feature_met and f"the feature IoU at {ev['feature_iou']:.3f}" in flat
-    # The trend since epoch 21: what the probe gained an epoch, and the band the feature IoU stayed in.
+        assert "All six of issue 10's AE1 goals are met here" in flat
+    # The trend since epoch 21: what the probe gained an epoch, and the feature IoU at each scoring.
     late = {n: e for n, e in [*earlier.items(), (best, ev)] if n >= 21}
     f_iou = [e["feature_iou"] for e in late.values()]
     gain = 100 * (ev["probe_class_accuracy"] - late[21]["probe_class_accuracy"])
     assert (f"- From epoch 21 to {best} the validation loss fell {losses[20] - losses[best - 1]:.3f} and the probe "
-            f"rose {gain:.1f} points ({gain / (best - 21):.2f} an epoch), while over the {len(late)} scorings of those "
-            f"epochs the feature IoU stayed between {min(f_iou):.3f} and {max(f_iou):.3f}") in flat
+            f"rose {gain:.1f} points ({gain / (best - 21):.2f} an epoch), while at the {len(late)} scorings of those "
+            f"epochs the feature IoU read {', '.join(f'{v:.3f}' for v in f_iou[:-1])} and {f_iou[-1]:.3f}") in flat
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert (f"after {best} of up to 40 epochs so far, reads the class linearly from z_T on "
             f"{100 * ev['probe_class_accuracy']:.1f} % of held-out samples (goal 90 %) at IoU {ev['iou']:.3f}, "
