@@ -1463,16 +1463,64 @@ def test_the_interim_augmented_ae1_on_24k_parts_comes_from_its_committed_records
     assert (f"- From epoch 21 to {best} the validation loss fell {losses[20] - losses[best - 1]:.3f} and the probe "
             f"rose {gain:.1f} points ({gain / (best - 21):.2f} an epoch), while at the {len(late)} scorings of those "
             f"epochs the feature IoU read {', '.join(f'{v:.3f}' for v in f_iou[:-1])} and {f_iou[-1]:.3f}") in flat
-    readme = " ".join((ROOT / "README.md").read_text().split())
-    assert (f"after {best} of up to 40 epochs so far, reads the class linearly from z_T on "
-            f"{100 * ev['probe_class_accuracy']:.1f} % of held-out samples (goal 90 %) at IoU {ev['iou']:.3f}, "
-            f"{ev['iou_above_bbox_fill']:.3f} above the box fill, feature IoU {ev['feature_iou']:.3f}, mass error "
-            f"{100 * ev['mass_rel_error']:.1f} % and COM error {ev['com_error_mm']:.2f} mm") in readme
     before = json.loads((ROOT / "docs" / "data" / "ablation-ae1-fn100-32" / "strided-fw4-cls1-32" / "eval.json")
                         .read_text())
     assert ev["probe_class_accuracy"] > before["probe_class_accuracy"]
     assert f"above the {100 * before['probe_class_accuracy']:.1f} % of the 12-epoch AE1" in flat
     assert f"(epoch 12 alone on the cores: {float(log[11][-2]) / 60:.1f} min)" in flat
+
+
+def test_the_cosine_tail_of_the_24k_ae1_comes_from_its_committed_records():
+    """docs/autoencoders.md, "A cosine tail from epoch 29": the tail started at the committed epoch-29 weights
+    (the SHA-256 its sidecar records), ran its schedule to the end, and the text quotes its log and scores, the
+    change from epoch 29 and which of issue 10's AE1 goals it meets; the shipped weights are the sidecar's."""
+    import hashlib
+
+    folder = ROOT / "docs" / "data" / "ablation-ae1-fn100-24k-32-sym"
+    base, tail = folder / "strided-fw4-cls1-32-sym", folder / "strided-fw4-cls1-32-sym-tail"
+    ev, side, cfg, train = (json.loads((tail / f).read_text()) for f in ("eval.json", "ae1.json", "config.json",
+                                                                         "train.json"))
+    ev0, side0 = (json.loads((base / f).read_text()) for f in ("eval.json", "ae1.json"))
+    assert side0["epoch"] == 29 and side["init_from"]["epoch"] == 29
+    assert side["init_from"]["weights_sha256"] == side0["weights_sha256"]
+    assert hashlib.sha256((tail / "ae1.safetensors").read_bytes()).hexdigest() == side["weights_sha256"]
+    assert (cfg["lr_schedule"], cfg["lr"], cfg["epochs"]) == ("cosine", 0.001, train["epochs_run"])
+    for key in ("augment", "class_weight", "feature_weight", "downsample", "data", "seed", "split_seed"):
+        assert cfg[key] == json.loads((base / "config.json").read_text())[key], key
+    log = [r.split(",") for r in (tail / "log.csv").read_text().splitlines()[1:]]
+    losses = [float(r[2]) for r in log]
+    assert len(log) == train["epochs_run"] and losses.index(min(losses)) + 1 == side["epoch"] == train["best_epoch"]
+    flat = " ".join((ROOT / "docs" / "autoencoders.md").read_text().split())
+    assert (f"its validation loss: {', '.join(f'{v:.3f}' for v in losses)} (epoch 29's: "
+            f"{side0['val_loss']:.3f})") in flat
+    secs = [float(r[-2]) for r in log]
+    assert (f"in {sum(secs) / 60:.1f} min at two threads ({min(secs) / 60:.1f}-{max(secs) / 60:.1f} min an "
+            "epoch)") in flat
+    pts = 100 * (ev["probe_class_accuracy"] - ev0["probe_class_accuracy"])
+    assert (f"**After the tail's epoch {side['epoch']} the probe reads {100 * ev['probe_class_accuracy']:.1f} %** "
+            f"({pts:+.1f} points on epoch 29; its own head {100 * ev['class_head_accuracy']:.1f} %), IoU "
+            f"{ev['iou']:.3f}, {ev['iou_above_bbox_fill']:.3f} above the box fill, feature IoU {ev['feature_iou']:.3f} "
+            f"({ev['feature_iou'] - ev0['feature_iou']:+.3f}), mass {100 * ev['mass_rel_error']:.1f} %, COM "
+            f"{ev['com_error_mm']:.2f} mm") in flat
+    met = {"IoU": ev["iou"] >= 0.9, "the box-fill margin": ev["iou_above_bbox_fill"] >= 0.08,
+           "the feature IoU": ev["feature_iou"] >= 0.7, "the probe": ev["probe_class_accuracy"] >= 0.9,
+           "mass": ev["mass_rel_error"] <= 0.03, "COM": ev["com_error_mm"] <= 2.0}
+    named = ", ".join(k for k, ok in met.items() if ok)
+    words = {6: "All", 5: "Five", 4: "Four", 3: "Three"}
+    assert f"{words[sum(met.values())]} of issue 10's six AE1 goals are met by the tail ({named})" in flat
+    readme = (ROOT / "README.md").read_text()
+    row = next(r for r in readme.splitlines() if r.startswith("| AE1 (target), FeatureNet-style 100 mm at 32^3"))
+    assert (f"| 90.52% | {ev['accuracy']:.2%} | {ev['iou']:.3f} (box fill {ev['bbox_fill_iou']:.3f}; feature IoU "
+            f"{ev['feature_iou']:.3f}; probe {ev['probe_class_accuracy']:.1%}) |").replace("%", " %") in row
+    assert f"mass {ev['mass_rel_error']:.1%}, COM {ev['com_error_mm']:.2f} mm".replace("%", " %") in row
+    assert ("all six AE1 goals met" in row) == all(met.values())
+    flat_readme = " ".join(readme.split())
+    assert "docs/data/ablation-ae1-fn100-24k-32-sym/strided-fw4-cls1-32-sym-tail" in flat_readme
+    assert (f"on 24,000 such parts ({side0['epoch']} epochs at a constant rate, then a {len(log)}-epoch cosine tail "
+            f"through `--init-from`) reads the class linearly from z_T on {100 * ev['probe_class_accuracy']:.1f} % of "
+            f"held-out samples (goal 90 %) at IoU {ev['iou']:.3f}, {ev['iou_above_bbox_fill']:.3f} above the box "
+            f"fill, feature IoU {ev['feature_iou']:.3f}, mass error {100 * ev['mass_rel_error']:.1f} % and COM error "
+            f"{ev['com_error_mm']:.2f} mm") in flat_readme
 
 
 def test_the_allocator_table_comes_from_the_committed_benchmarks():
