@@ -557,13 +557,16 @@ def test_the_6d_output_follows_new_rotations_that_the_quaternion_output_jumps_on
     assert six.quantile(0.95) < 0.5 * quat.quantile(0.95), (six.quantile(0.95), quat.quantile(0.95))  # 8.9 / 40.7
 
 
+def _train_args(*argv: str) -> argparse.Namespace:
+    """What the real ``train`` parser makes of ``argv``."""
+    parser = argparse.ArgumentParser()
+    train_cmd.register(parser.add_subparsers(dest="command"))
+    return parser.parse_args(["train", *argv])
+
+
 def test_rotation_is_ae2s_option_only() -> None:
-    args = argparse.Namespace(model="ae1", data="x", fingertips=None, out=None, epochs=1, batch_size=8, latent=None,
-                              lr=1e-3, seed=0, patience=1, threads=None, device="cpu", lr_schedule="constant",
-                              norm="none", block="plain", downsample="maxpool", channels=None, feature_weight=0.0,
-                              class_weight=0.0, rotation="6d")
     with pytest.raises(InputError, match="--rotation sets AE2's pose decoder: give it to train ae2"):
-        train_cmd.run(args)
+        train_cmd.run(_train_args("ae1", "--data", "x", "--rotation", "6d"))
 
 
 def test_init_from_starts_a_new_run_at_the_checkpoints_weights(data: dict[str, Path], tmp_path: Path) -> None:
@@ -604,11 +607,8 @@ def test_init_from_refuses_another_architecture_a_missing_checkpoint_and_ae3(dat
     with pytest.raises(InputError, match="no such checkpoint"):
         train_ae1(AE1Config(out=str(tmp_path / "c"), init_from=str(tmp_path / "nothing"), **kw))
     assert not (tmp_path / "b" / "ae1.safetensors").exists() and not (tmp_path / "c").exists()
-    parser = argparse.ArgumentParser()
-    train_cmd.register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["train", "ae3", "--data", "t.h5", "--fingertips", "f.h5", "--init-from", "x"])
     with pytest.raises(InputError, match="--init-from starts AE1 or AE2"):
-        train_cmd.run(args)
+        train_cmd.run(_train_args("ae3", "--data", "t.h5", "--fingertips", "f.h5", "--init-from", "x"))
 
 
 def test_an_ae2_warm_starts_from_the_ae2_inside_an_ae3_checkpoint() -> None:
