@@ -427,6 +427,31 @@ def test_the_design_command_defaults_to_the_setting_its_comparison_measured():
     quick = parser.parse_args(["design", "--target", "part.stl", "--units", "mm", "--budget", "40", "--starts",
                                "proposal"])
     assert (quick.budget, quick.starts) == (40, "proposal")
+    from grammargrasp.design.compare import CompareConfig
+    from grammargrasp.registry import DESIGN_WEIGHTS
+
+    assert args.weights == bench.weights == compare.weights == DESIGN_WEIGHTS == "masked-frozen"
+    assert CompareConfig(targets="t.h5", fingertips="f.h5").weights == DESIGN_WEIGHTS
+
+
+def test_the_shipped_design_weights_are_grasp_aware_exactly_plus_a_mask_token():
+    """`masked-frozen` (design's default) keeps the issue's 2-point rule by construction: every tensor but the
+    token is `grasp-aware`'s bit for bit, its sidecar names that checkpoint by SHA-256, and it loads masked."""
+    from safetensors.torch import load_file
+
+    from grammargrasp import weights
+    from grammargrasp.registry import DESIGN_WEIGHTS
+
+    frozen, base = weights.shipped_weights(DESIGN_WEIGHTS), weights.shipped_weights("grasp-aware")
+    own, theirs = load_file(str(frozen)), load_file(str(base))
+    token = own.pop("ae3.mask")
+    assert own.keys() == theirs.keys() and all(torch.equal(own[k], theirs[k]) for k in own)
+    side, base_side = (json.loads(p.with_suffix(".json").read_text()) for p in (frozen, base))
+    assert side["mask_from"]["weights_sha256"] == base_side["weights_sha256"]
+    assert side["normalisation"] == base_side["normalisation"]
+    assert token.abs().sum() > 0 and "masked_fingertip_mse" in side["metrics"]
+    gz, _ = ckpt.load_grammarizer(frozen)
+    assert gz.masked and torch.equal(gz.ae3.mask.detach(), token)
 
 
 def test_bench_design_times_the_setting_it_is_given(files):

@@ -57,6 +57,10 @@ def check_arch(norm: str, block: str, downsample: str) -> None:
             raise ValueError(f"{name} {value!r} (--{name}): choose one of {', '.join(choices)}")
 
 
+DESIGN_WEIGHTS = "masked-frozen"
+"""The shipped AE3 that ``design``, ``design-compare`` and ``bench design`` load without ``--weights``: the
+frozen ``grasp-aware`` with a learnt mask token, which keeps the unmasked model exactly (docs/design.md, "The
+frozen token becomes design's AE3"); ``masked`` (the whole recipe trained with masks) was the default before."""
 DESIGN_STARTS = ("proposal", "families", "both")
 """Where ``grammargrasp design`` starts its search (``DesignConfig.starts``; docs/design.md)."""
 DESIGN_BUDGET = 320

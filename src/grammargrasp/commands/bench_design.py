@@ -13,7 +13,7 @@ import argparse
 import time
 from pathlib import Path
 
-from ..registry import DESIGN_BUDGET, DESIGN_START, DESIGN_STARTS, SPLITS
+from ..registry import DESIGN_BUDGET, DESIGN_START, DESIGN_STARTS, DESIGN_WEIGHTS, SPLITS
 from .argtypes import positive_int
 
 
@@ -22,7 +22,8 @@ def register_bench(bsub: argparse._SubParsersAction) -> None:
                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--targets", required=True, help="target dataset (the weights' own)")
     p.add_argument("--fingertips", required=True, help="fingertip dataset (for the split)")
-    p.add_argument("--weights", default="masked", help="masked AE3 checkpoint (default: the shipped `masked`)")
+    p.add_argument("--weights", default=DESIGN_WEIGHTS,
+                   help=f"masked AE3 checkpoint (default: the shipped `{DESIGN_WEIGHTS}`; `masked`: the earlier)")
     p.add_argument("--split", default="val", choices=SPLITS, help="split of the parts (default val)")
     p.add_argument("--parts", type=positive_int, default=3, help="parts to design (default 3)")
     p.add_argument("--budget", type=positive_int, default=DESIGN_BUDGET,
@@ -33,7 +34,7 @@ def register_bench(bsub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
-def bench_design(targets: str, fingertips: str, weights: str = "masked", split: str = "val", parts: int = 3,
+def bench_design(targets: str, fingertips: str, weights: str = DESIGN_WEIGHTS, split: str = "val", parts: int = 3,
                  budget: int = DESIGN_BUDGET, starts: str = DESIGN_START) -> dict:
     """Figures of ``bench design`` as a flat dict."""
     import numpy as np

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..registry import DESIGN_BUDGET, DESIGN_START, DESIGN_STARTS
+from ..registry import DESIGN_BUDGET, DESIGN_START, DESIGN_STARTS, DESIGN_WEIGHTS
 from ..registry import DESIGN_STARTS_HELP as STARTS_HELP
 from .argtypes import positive_int
 
@@ -32,8 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the explorer (default 0)")
     p.add_argument("--starts", choices=DESIGN_STARTS, default=DESIGN_START,
                    help=f"{STARTS_HELP} (default {DESIGN_START})")
-    p.add_argument("--weights", default="masked",
-                   help="an AE3 checkpoint with a mask token (default: the shipped `masked`)")
+    p.add_argument("--weights", default=DESIGN_WEIGHTS,
+                   help=f"an AE3 checkpoint with a mask token (default: the shipped `{DESIGN_WEIGHTS}`; `masked` "
+                        "for the earlier one)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default 1: one core)")
     p.add_argument("--out", type=Path, default=Path("runs/design"), help="output folder (default runs/design)")
     p.add_argument("--no-render", action="store_true", help="skip grasp.png (needs EGL or OSMesa)")

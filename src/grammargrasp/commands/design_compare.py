@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..registry import DESIGN_STARTS, SPLITS
+from ..registry import DESIGN_STARTS, DESIGN_WEIGHTS, SPLITS
 from ..registry import DESIGN_STARTS_HELP as STARTS_HELP
 from .argtypes import positive_int
 
@@ -20,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "See docs/design.md.")
     p.add_argument("--targets", help="target dataset (the weights' own, so the split holds unseen parts)")
     p.add_argument("--fingertips", help="fingertip dataset (random designs come from its designs of the split)")
-    p.add_argument("--weights", default="masked", help="masked AE3 checkpoint (default: the shipped `masked`)")
+    p.add_argument("--weights", default=DESIGN_WEIGHTS,
+                   help=f"masked AE3 checkpoint (default: the shipped `{DESIGN_WEIGHTS}`; `masked`: the earlier)")
     p.add_argument("--split", default="test", choices=SPLITS,
                    help="the weights' split whose parts are compared (default test; tune on val only)")
     p.add_argument("--parts", type=positive_int, help="only the first N parts of the stratified order (default all)")

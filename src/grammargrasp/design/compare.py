@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..output import write_json, write_text
-from ..registry import SPLITS
+from ..registry import DESIGN_WEIGHTS, SPLITS
 from .search import DesignConfig, config_dict
 
 log = logging.getLogger(__name__)
@@ -43,8 +43,8 @@ class CompareConfig:
     """Target dataset (the one the weights were trained on, so that the split holds unseen parts)."""
     fingertips: str
     """Fingertip dataset (the random designs are drawn from its designs of the same split)."""
-    weights: str = "masked"
-    """The masked AE3 checkpoint (a shipped name or a path)."""
+    weights: str = DESIGN_WEIGHTS
+    """The masked AE3 checkpoint (a shipped name or a path; default ``registry.DESIGN_WEIGHTS``)."""
     split: str = "test"
     """Split of the weights' training config whose parts are compared."""
     parts: int | None = None

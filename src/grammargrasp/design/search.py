@@ -212,8 +212,8 @@ def design_start(grammarizer, sample: TargetSample, environment: Environment) ->
     from ..sim import GraspEvaluator
 
     if not getattr(grammarizer, "masked", False):
-        raise InputError("design needs the masked AE3 (a mask token over the fingertip slots): use --weights masked "
-                         "or train one with `grammargrasp train ae3 --grasps ... --mask`")
+        raise InputError("design needs a masked AE3 (a mask token over the fingertip slots): use --weights "
+                         "masked-frozen or train one with `grammargrasp train ae3 --grasps ... --mask`")
     _check_grid(grammarizer, sample)
     ref = default_fingertip(START_FINGERTIP)
     with GraspEvaluator(SimTarget.from_sample(sample), ref, environment, backend="serial") as ev:

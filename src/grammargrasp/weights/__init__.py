@@ -21,7 +21,11 @@
   pairs, the paper's pairing, kept for the ablation;
 - ``ae3-masked.safetensors``, name ``masked``: the grasp-aware recipe plus a learned mask token over
   the fingertip slots (``train ae3 --grasps ... --mask``), which ``grammargrasp design`` needs to
-  propose a fingertip for a part (docs/design.md).
+  propose a fingertip for a part (docs/design.md), ``design``'s AE3 until 2026-12-25;
+- ``ae3-masked-frozen.safetensors``, name ``masked-frozen``, ``design``'s AE3 since 2026-12-25: ``grasp-aware``
+  frozen, bit for bit, with only a mask token learnt on the masked copies (``train ae3 --mask-from
+  grasp-aware``), so that its unmasked metrics are ``grasp-aware``'s exactly (docs/design.md, "The frozen token
+  becomes design's AE3").
 
 Commands take ``--weights NAME`` for any of them, or a path to any AE3 checkpoint.
 """
@@ -36,7 +40,8 @@ WEIGHTS_DIR = Path(__file__).resolve().parent
 NAMED = {"every-size": WEIGHTS_DIR / "ae3-every-size.safetensors",
          "tuned-pose-6d": WEIGHTS_DIR / "ae3-tuned-pose-6d.safetensors",
          "tuned-pose": WEIGHTS_DIR / "ae3-tuned-pose.safetensors", "grasp-aware": WEIGHTS_DIR / "ae3.safetensors",
-         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors"}
+         "random-pairing": WEIGHTS_DIR / "ae3-random.safetensors", "masked": WEIGHTS_DIR / "ae3-masked.safetensors",
+         "masked-frozen": WEIGHTS_DIR / "ae3-masked-frozen.safetensors"}
 """Shipped checkpoints by name (``--weights NAME``)."""
 DEFAULT = "every-size"
 """The name of the weights a command loads without ``--weights``."""
