@@ -1,6 +1,7 @@
 """Fingertip design (issue 12): the masked AE3, the robust objective, the printable STL and its reload."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -452,6 +453,29 @@ def test_the_shipped_design_weights_are_grasp_aware_exactly_plus_a_mask_token():
     assert token.abs().sum() > 0 and "masked_fingertip_mse" in side["metrics"]
     gz, _ = ckpt.load_grammarizer(frozen)
     assert gz.masked and torch.equal(gz.ae3.mask.detach(), token)
+
+
+def test_the_shipped_frozen_token_is_the_one_the_validation_runs_used():
+    """The validation record's weights (docs/data/ae3-mask-from/token) were written before AE3's architecture
+    gained `mask_encoder` (false here): with that field left out of the file's metadata, the shipped tensors
+    give the record's SHA-256 exactly, so `masked-frozen` is bit for bit the token measured on validation."""
+    import hashlib
+
+    from safetensors import safe_open
+    from safetensors.torch import load_file
+    from safetensors.torch import save as st_save
+
+    from grammargrasp import weights
+    from grammargrasp.checkpoint import canonical
+
+    path = weights.shipped_weights("masked-frozen")
+    with safe_open(str(path), "pt") as f:
+        meta = f.metadata()
+    arch = json.loads(meta["architecture"])
+    assert arch["ae3"].pop("mask_encoder") is False
+    old = canonical(st_save(load_file(str(path)), metadata={**meta, "architecture": json.dumps(arch, sort_keys=True)}))
+    record = json.loads((Path(__file__).parents[1] / "docs/data/ae3-mask-from/token/ae3.json").read_text())
+    assert hashlib.sha256(old).hexdigest() == record["weights_sha256"]
 
 
 def test_bench_design_times_the_setting_it_is_given(files):
