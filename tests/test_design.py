@@ -487,6 +487,14 @@ def test_bench_design_times_the_setting_it_is_given(files):
     assert r["episodes_per_s"] > 0 and r["max_seconds_per_part"] == r["seconds_per_part"][0]
 
 
+def test_bench_scenes_times_both_ways_on_the_same_pads_and_checks_they_build_the_same_models(files):
+    from grammargrasp.commands.bench_scenes import bench_scenes
+
+    r = bench_scenes(str(files["targets"]), str(files["fingertips"]), sample=0, pads=3, repeats=2)
+    assert (r["pads"], r["conditions"], r["repeats"]) == (3, len(CONDITIONS), 2)
+    assert all(len(v) == 2 and min(v) > 0 for v in r["seconds_per_pad"].values()) and r["speedup"] > 0
+
+
 def test_a_mask_token_on_a_trained_ae3_leaves_every_unmasked_output_as_it_was(files, tmp_path):
     """train ae3 --mask-from: only the token is learnt; encoder, decoder, head and the autoencoders are the
     checkpoint's bit for bit, so the unmasked metrics are its own; a masked encoding now uses the token."""

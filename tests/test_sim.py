@@ -239,6 +239,53 @@ def test_empty_or_tiny_targets_are_input_errors():
         Scene(voxels.Mesh(bad.vertices, bad.faces + 100), FLAT)
 
 
+def test_target_boxes_are_kept_by_content_and_equal_a_fresh_voxelization():
+    """Scenes of one part share its voxelized, merged boxes (sim.scene.target_boxes): the kept array equals a
+    fresh voxelization and merge, a part of the same topology but another size gets its own, the array cannot be
+    written through, and an episode on a scene built from the kept boxes is the one on a cold cache."""
+    from grammargrasp.sim import scene as scene_mod
+
+    cfg = EpisodeConfig()
+    scene_mod._BOXES.clear()
+    cold = run_episode(Scene(SimTarget(box_mesh(0.05)), FLAT), CENTRED)
+    mesh = box_mesh(0.05)
+    kept = scene_mod.target_boxes(mesh, cfg.extent, cfg.grid_n)
+    fresh = voxels.merge_boxes(voxels.voxelize_mesh(mesh, cfg.extent, cfg.grid_n))
+    assert np.array_equal(kept, fresh) and not kept.flags.writeable and len(scene_mod._BOXES) == 1
+    other = scene_mod.target_boxes(box_mesh(0.03), cfg.extent, cfg.grid_n)
+    assert not np.array_equal(other, kept) and len(scene_mod._BOXES) == 2
+    per_voxel = scene_mod.target_boxes(mesh, cfg.extent, cfg.grid_n, merge=False)
+    assert len(per_voxel) > len(kept) and (per_voxel[:, 3:] - per_voxel[:, :3] == 1).all()
+    warm = run_episode(Scene(SimTarget(box_mesh(0.05)), FLAT), CENTRED)
+    drop = {"wall_time_s"}  # the one field that is a clock, not an outcome
+    assert {k: v for k, v in warm.to_dict().items() if k not in drop} == {
+        k: v for k, v in cold.to_dict().items() if k not in drop}
+
+
+def test_a_scene_copied_from_another_compile_runs_the_episode_a_compile_gives():
+    """Scene(model_from=...) copies a compiled model when only friction or the environment differs (the design
+    objective's conditions): the episodes equal those of a scene compiled on its own, field for field, and a
+    scene of another density or pad is refused."""
+    from dataclasses import replace
+
+    target = SimTarget(box_mesh(0.05), friction=0.6)
+    base = Scene(target, FLAT)
+    drop = {"wall_time_s"}
+    for tip, env in ((replace(FLAT, friction=FLAT.friction * 0.7), None),
+                     (FLAT, Environment(relative_humidity=90.0))):
+        fresh, copied = Scene(target, tip, env), Scene(target, tip, env, model_from=base)
+        assert copied.model is not base.model and copied.pad_friction == fresh.pad_friction
+        assert np.array_equal(copied.model.geom_friction, fresh.model.geom_friction)
+        for pose in (CENTRED, [0.004, -0.003, 0.01, *TOP_DOWN]):
+            a, b = run_episode(fresh, pose).to_dict(), run_episode(copied, pose).to_dict()
+            assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    assert base.pad_friction == Scene(target, FLAT).pad_friction  # the source's model is left as it was
+    with pytest.raises(ValueError, match="compile this one"):
+        Scene(replace(target, density=target.density * 1.5), FLAT, model_from=base)
+    with pytest.raises(ValueError, match="compile this one"):
+        Scene(target, default_fingertip("dome"), model_from=base)
+
+
 @pytest.mark.parametrize("family", FAMILY_NAMES)
 def test_every_fingertip_family_mounts_and_grasps(block_scene, family):
     scene = Scene(SimTarget(box_mesh(0.05)), default_fingertip(family))

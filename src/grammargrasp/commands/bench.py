@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..output import write_json
 
-BENCHES = ("sim", "train", "explore", "physics", "penalty", "basis", "experiments", "design")
+BENCHES = ("sim", "train", "explore", "physics", "penalty", "basis", "experiments", "design", "scenes")
 """The benchmarks besides ``data``, each ``commands/bench_NAME.py`` with ``register_bench``."""
 
 

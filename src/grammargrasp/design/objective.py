@@ -100,10 +100,13 @@ class RobustObjective:
             return self._scenes[key][1]
         while len(self._scenes) >= self.max_pads:
             self._scenes.popitem(last=False)
-        scenes = {}
+        scenes: dict[str, Scene] = {}
         for name in self.conditions:
             t, g, e = CONDITIONS[name](self.target, pad, self.environment)
-            scenes[name] = Scene(t, g, e, self.config)
+            # conditions that change only friction or the environment share one compile (a copy of its model)
+            twin = next((sc for sc in scenes.values() if sc.target.mesh is t.mesh and sc.target.density == t.density
+                         and sc.tip.centres is g.centres and sc.tip.halves is g.halves), None)
+            scenes[name] = Scene(t, g, e, self.config, model_from=twin)
         self._scenes[key] = (pad, scenes)
         return scenes
 

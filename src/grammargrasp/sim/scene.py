@@ -8,7 +8,10 @@ lowest collision box resting on the table, and is unrotated.
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import mujoco
@@ -105,6 +108,40 @@ def combined_friction(mu_a: float, mu_b: float, factor: float) -> float:
     return math.sqrt(mu_a * mu_b) * factor
 
 
+_BOXES: OrderedDict[tuple, np.ndarray] = OrderedDict()
+_BOXES_KEPT = 8
+
+
+def target_boxes(mesh: voxels.Mesh, extent: float, grid_n: int, merge: bool = True) -> np.ndarray:
+    """The target's collision boxes in grid cells, (B, 6) ``[i0, j0, k0, i1, j1, k1]``: the mesh voxelized at
+    ``grid_n``^3 over ``extent`` and merged into boxes (or one box per voxel when ``merge`` is false).
+
+    A pure function of the mesh's vertices and faces and the three settings, so the last few parts' boxes are
+    kept by content: a design search compiles four scenes for each of some hundreds of pads on one part, and
+    voxelizing and merging the same part again each time was a tenth of its time (docs/benchmarks.md). The
+    result is the same array either way (read-only)."""
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    digest = hashlib.blake2b(v.tobytes(), digest_size=16)
+    digest.update(f.tobytes())
+    key = (digest.hexdigest(), v.shape, f.shape, v.dtype.str, f.dtype.str, float(extent), int(grid_n), bool(merge))
+    if key in _BOXES:
+        _BOXES.move_to_end(key)
+        return _BOXES[key]
+    occ = voxels.voxelize_mesh(mesh, extent, grid_n)
+    if not occ.any():
+        raise InputError(f"target has no voxels at {grid_n}^3 over {extent} m: too small or outside the grid")
+    if merge:
+        boxes = voxels.merge_boxes(occ)
+    else:  # one box per voxel: [i, j, k, i + 1, j + 1, k + 1]
+        cells = np.argwhere(occ).astype(np.int64)
+        boxes = np.concatenate([cells, cells + 1], axis=1)
+    boxes.setflags(write=False)
+    _BOXES[key] = boxes
+    while len(_BOXES) > _BOXES_KEPT:
+        _BOXES.popitem(last=False)
+    return boxes
+
+
 class Scene:
     """A compiled MuJoCo model and data for one (target, fingertip), reused across poses.
 
@@ -114,7 +151,12 @@ class Scene:
     """
 
     def __init__(self, target: object, fingertip: object, environment: Environment | None = None,
-                 config: EpisodeConfig = DEFAULT_CONFIG, overrides: SceneOverrides = DEFAULT_OVERRIDES) -> None:
+                 config: EpisodeConfig = DEFAULT_CONFIG, overrides: SceneOverrides = DEFAULT_OVERRIDES,
+                 model_from: Scene | None = None) -> None:
+        """``model_from``: a scene of the same part (mesh and density), the same pad boxes, config and
+        overrides, whose compiled model is copied instead of compiling again; the two may differ in the part's
+        and the pad's friction and in the environment, which are set in the model after compiling
+        (``apply_environment``), so the copy is the model a compile would give (tested)."""
         self.target = as_target(target)
         self.overrides = overrides
         self.tip: FingertipGeometry = fingertip_geometry(fingertip, config.fingertip_grid)
@@ -133,18 +175,14 @@ class Scene:
             raise InputError(f"target extends {np.abs(v).max() * 1e3:.1f} mm from the grid centre, outside the "
                              f"{config.extent * 1e3:.0f} mm target grid: centre or scale it")
         self.mass_properties = voxels.mass_properties(mesh, self.target.density)
-        occ = voxels.voxelize_mesh(mesh, config.extent, config.grid_n)
-        if not occ.any():
-            raise InputError(f"target has no voxels at {config.grid_n}^3 over {config.extent} m: too small "
-                             "or outside the grid")
-        if overrides.merge_target_boxes:
-            boxes = voxels.merge_boxes(occ)
-        else:  # one box per voxel: [i, j, k, i + 1, j + 1, k + 1]
-            cells = np.argwhere(occ).astype(np.int64)
-            boxes = np.concatenate([cells, cells + 1], axis=1)
+        boxes = target_boxes(mesh, config.extent, config.grid_n, overrides.merge_target_boxes)
         self.box_centres, self.box_halves = voxels.boxes_to_metric(boxes, config.extent, config.grid_n)
         self.rest_height = float(-(self.box_centres[:, 2] - self.box_halves[:, 2]).min())
-        self.model = self._compile()
+        if model_from is None:
+            self.model = self._compile()
+        else:
+            self._check_same_model(model_from)
+            self.model = copy.copy(model_from.model)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.part_body = m.body("part").id
@@ -173,6 +211,15 @@ class Scene:
         self.hand_qadr = m.jnt_qposadr[m.joint("hand_free").id]
         self.environment = environment or Environment()
         self.apply_environment(self.environment)
+
+    def _check_same_model(self, other: Scene) -> None:
+        a, b = self.target, other.target
+        same = (a.mesh is b.mesh and a.density == b.density and self.config == other.config
+                and self.overrides == other.overrides and np.array_equal(self.tip.centres, other.tip.centres)
+                and np.array_equal(self.tip.halves, other.tip.halves))
+        if not same:
+            raise ValueError("model_from: that scene has another part, density, pad geometry or config: "
+                             "compile this one (leave model_from out)")
 
     @property
     def n_boxes(self) -> int:
