@@ -58,6 +58,8 @@ BAD_INPUT = {
     "bench experiments": (["bench", "experiments", "--pairs", "0", "--out", "b.json"], "must be positive"),
     "bench design": (["bench", "design", "--targets", "t.h5", "--fingertips", "f.h5", "--parts", "0"],
                      "--parts: must be a positive integer"),
+    "bench scenes": (["bench", "scenes", "--targets", "t.h5", "--fingertips", "f.h5", "--pads", "0"],
+                     "--pads: must be a positive integer"),
     "demo": (["demo", "--out", "afile/d"], "is a file, not a folder"),
 }
 """One bad input per command (argv, a piece of the expected message); every registered command needs one."""

@@ -1647,24 +1647,104 @@ def test_the_48_part_test_split_comparison_from_both_starts_comes_from_the_commi
             in doc)
 
 
+def test_the_frozen_token_test_run_comes_from_its_records_and_meets_the_goals_it_was_run_for(tmp_path):
+    """docs/design.md, "The frozen token on the same 48 test parts": the run is `masked`'s 48-part test run with
+    `--weights masked-frozen` (same parts, order, settings and seed); its records rebuild compare.md and the
+    doc's row, the goals' figures and the counts of the text hold, and the pairing with `masked`'s run
+    rebuilds through the CLI."""
+    import collections
+
+    import numpy as np
+    from conftest import run_cli
+
+    from grammargrasp.design.compare import read_records, report
+
+    data = ROOT / "docs" / "data"
+    run, masked = data / "design-compare-test-frozen48", data / "design-compare-test-equal-both48"
+    records, theirs = read_records(run / "records.jsonl"), read_records(masked / "records.jsonl")
+    assert [r["sample"] for r in records] == [r["sample"] for r in theirs] and len(records) == 48
+    assert all(r["settings"] == {**theirs[0]["settings"], "weights": "masked-frozen"} for r in records)
+    s = report(records, tmp_path)["groups"]["all"]
+    md = (tmp_path / "compare.md").read_text()
+    assert md == (run / "compare.md").read_text()
+    doc = " ".join((ROOT / "docs" / "design.md").read_text().split())
+    assert md.splitlines()[2] in doc
+    b, f = s["beats_best_family"], s["force_saving_vs_best_family"]
+    assert b["value"] >= 0.6 and b["ci95_low"] > 0.5 and f["value"] >= 0.2  # issue 12's goals, as the doc says
+    assert (f"on 32 of 48 parts: {100 * b['value']:.1f} %, 95 % interval {100 * b['ci95_low']:.1f}-"
+            f"{100 * b['ci95_high']:.1f} %") in doc
+    assert (f"{s['mean_force_design_N']:.2f} N against {s['mean_force_best_family_N']:.2f} N: {100 * f['value']:.1f} % "
+            f"less (interval {100 * f['ci95_low']:.1f}-{100 * f['ci95_high']:.1f} %)") in doc
+
+    def best(r):
+        return r["families"][r["best_family"]]
+
+    wins = [r["design"]["objective"] > best(r)["objective"] for r in records]
+    losses = [r for r in records if r["design"]["objective"] < best(r)["objective"]]
+    assert (sum(wins), sum(wins[:24]), sum(wins[24:]), len(losses)) == (32, 15, 17, 15)
+    assert collections.Counter(r["best_family"] for r in losses) == {"concave_cylinder": 8, "pins": 5, "flat": 1,
+                                                                     "dome": 1}
+    dead = [r for r in records if r["design"]["objective"] <= 1]
+    assert [(r["sample"], r["class"]) for r in dead] == [(864, "o_ring")]
+    assert all(v["objective"] == 0 for v in (dead[0]["design"], dead[0]["random"], *dead[0]["families"].values()))
+    assert next(r for r in theirs if r["sample"] == 864)["design"]["objective"] > 1
+    dz = np.array([r["design"]["holding_force_N"] for r in records])
+    fz = np.array([best(r)["holding_force_N"] for r in records])
+    assert f"on 32 of the 48 parts (median ratio {np.median(dz / fz):.2f})" in doc and int((dz < fz).sum()) == 32
+    t = [json.loads(line)["design_s"] for line in (run / "timings.jsonl").read_text().splitlines()]
+    assert f"**{np.mean(t):.0f} s per part on average ({min(t):.0f}-{max(t):.0f} s)**" in doc
+    proc = run_cli("design-compare", "--versus", str(masked / "records.jsonl"), str(run / "records.jsonl"),
+                   "--out", str(tmp_path / "v"))
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "v" / "versus.md").read_text() == (run / "versus-masked" / "versus.md").read_text()
+    v = json.loads((run / "versus-masked" / "versus.json").read_text())
+    o, lf, fs = v["higher_objective"], v["lower_force"], v["force_saving_a_vs_b"]
+    assert (f"`masked`'s design has the higher objective on {o['a']} parts, the frozen token's on {o['b']} "
+            f"({o['equal']} equal; sign test p = {o['sign_test_p']:.2f}), and the lower worst force on {lf['a']} "
+            f"against {lf['b']} (p = {lf['sign_test_p']:.2f})") in doc
+    assert (f"`masked`'s mean worst force is {100 * fs['value']:.1f} % lower, with an interval of "
+            f"{100 * fs['ci95_low']:.1f} % to {100 * fs['ci95_high']:.1f} %") in doc
+
+
 def test_the_design_benchmark_table_comes_from_the_committed_jsons():
     """docs/benchmarks.md, "Fingertip design": each row from its `bench design` JSON; the default row is at
-    `design`'s own defaults and under the issue's 2 minutes a part."""
-    from grammargrasp.registry import DESIGN_BUDGET, DESIGN_START
+    `design`'s own defaults and weights; the goal is stated as the JSONs give it (the masked rows under the
+    issue's 2 minutes a part, the default's slowest part over it), the six runs of the slowest part and the
+    scenes' speed-up from theirs."""
+    from grammargrasp.registry import DESIGN_BUDGET, DESIGN_START, DESIGN_WEIGHTS
 
     doc = (ROOT / "docs" / "benchmarks.md").read_text()
-    rows = {"bench_design.json": "320 candidates, both starts (default)",
+    data = ROOT / "docs" / "data"
+    rows = {"bench_design.json": f"320 candidates, both starts, `{DESIGN_WEIGHTS}` (default)",
+            "bench_design-masked.json": "320 candidates, both starts, `masked`",
             "bench_design-budget40.json": "40 candidates, proposal (earlier default)"}
     for name, label in rows.items():
-        r = json.loads((ROOT / "docs" / "data" / name).read_text())
+        r = json.loads((data / name).read_text())
         times = ", ".join(f"{t:.1f}" for t in r["seconds_per_part"])
         row = (f"| {label} | {times} | **{r['mean_seconds_per_part']:.1f} / {r['max_seconds_per_part']:.1f}** | "
                f"{r['episodes_per_s']:.1f} |")
         assert row in doc, row
-        assert r["max_seconds_per_part"] < r["goal_seconds_per_part"] == 120
-    new = json.loads((ROOT / "docs" / "data" / "bench_design.json").read_text())
+        assert r["mean_seconds_per_part"] < r["goal_seconds_per_part"] == 120
+        assert (r["max_seconds_per_part"] < 120) == (name != "bench_design.json")
+    new = json.loads((data / "bench_design.json").read_text())
     assert (new["budget"], new["starts"]) == (DESIGN_BUDGET, DESIGN_START)
+    assert f"--weights {DESIGN_WEIGHTS} " in new["command"]
     assert f"--budget {DESIGN_BUDGET} --starts {DESIGN_START}" in new["command"]
+    assert "met on average, missed on the slowest\npart." in doc
+    after = [new["seconds_per_part"][0]]
+    for k in range(1, 7):
+        (path,) = (data / "bench-design-144").glob(f"{k}-*.json")
+        r = json.loads(path.read_text())
+        weights = "masked" if "--weights masked " in r["command"] else "masked-frozen"
+        code = "before (5d65384)" if path.stem.endswith("before") else "after"
+        assert r["samples"] == [144] and f"| {k} | {code} | `{weights}` | {r['seconds_per_part'][0]:.1f} |" in doc
+        if code == "after" and weights == "masked-frozen":
+            after.append(r["seconds_per_part"][0])
+    assert len(after) == 4 and f"the part took {min(after):.1f}-{max(after):.1f} s" in doc
+    sc = json.loads((data / "bench_scenes.json").read_text())
+    assert f"**{sc['speedup']:.2f}x faster.**" in doc and sc["speedup"] > 1
+    for way in ("each", "shared"):
+        assert f"| {way} | " + ", ".join(f"{1e3 * t:.1f}" for t in sc["seconds_per_pad"][way]) in doc
 
 
 def test_the_mask_from_variants_come_from_their_committed_records(tmp_path):

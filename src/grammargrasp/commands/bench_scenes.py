@@ -50,6 +50,8 @@ def bench_scenes(targets: str, fingertips: str, sample: int = 144, pads: int = 4
     from ..sim.hand import fingertip_from_voxels
 
     part = SimTarget.from_sample(read_target(targets, sample))
+    if not Path(fingertips).is_file():
+        raise InputError(f"{fingertips} does not exist: give a fingertip dataset (`grammargrasp data fingertips`)")
     with h5py.File(fingertips, "r") as f:
         if "designs/voxels" not in f:
             raise InputError(f"{fingertips} has no designs/voxels: give a fingertip dataset (`data fingertips`)")
