@@ -385,6 +385,7 @@ def test_design_cli_writes_files_that_grasp_reloads_and_compare_resumes(files, t
     bad = run_cli("design", "--target", target, "--weights", str(files["plain"].checkpoint),
                   "--out", str(tmp_path / "x"))
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "masked" in bad.stderr
+    assert not (tmp_path / "x").exists()  # refused before anything is written
 
     args = ("design-compare", "--targets", str(files["targets"]), "--fingertips", str(files["fingertips"]),
             "--weights", w, "--split", "val", "--parts", "1", "--budget", "1", "--workers", "1",

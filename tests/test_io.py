@@ -114,6 +114,15 @@ def test_guessed_units_warn(tmp_path, caplog):
     assert "guessing 'mm'" in caplog.text
 
 
+@pytest.mark.parametrize("extent, units", [(40.0, "mm"), (110.0, "mm"), (4.0, "cm"), (0.05, "m"), (400.0, "mm"),
+                                           (0.3, "m"), (30.0, "mm")])
+def test_guessed_units_prefer_the_one_the_target_grid_holds(extent, units):
+    """A 40-unit part is 40 mm (it fits the 120 mm grid), not 40 cm; a part no unit fits is guessed by size."""
+    from grammargrasp.io import guess_units
+
+    assert guess_units(extent) == units
+
+
 def test_imported_part_appends_to_a_dataset_and_reads_back(tmp_path):
     ds = generate_targets(tmp_path / "t.h5", TargetConfig(parts=4, samples=6), seed=0, progress=False)
     export_box(tmp_path / "part.stl", (5, 3, 2))

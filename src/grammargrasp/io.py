@@ -91,7 +91,11 @@ def read_binvox(path: str | Path) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def guess_units(extent_in_file_units: float) -> str:
-    """A guess of a mesh file's units from its largest extent (parts of 1 cm to 0.5 m)."""
+    """A guess of a mesh file's units from its largest extent: the largest unit in which the part is 1 cm to
+    12 cm across (what the 120 mm target grid holds), else by size alone (parts of 1 cm to 0.5 m)."""
+    for name in ("m", "cm", "mm"):
+        if 0.01 <= extent_in_file_units * UNITS[name] <= 0.12:
+            return name
     if extent_in_file_units < 0.5:
         return "m"
     return "cm" if extent_in_file_units < 50 else "mm"
@@ -113,7 +117,7 @@ def load_mesh(path: str | Path, units: str | None) -> Mesh:
     if units is not None and units not in UNITS:
         raise InputError(f"unknown units {units!r}: use one of {', '.join(UNITS)}")
     if not path.exists():
-        raise InputError(f"mesh file {path} does not exist")
+        raise InputError(f"mesh file {path} does not exist: check the path")
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise InputError(f"{path}: unsupported mesh format {path.suffix!r}: use {', '.join(MESH_SUFFIXES)}")
     if path.stat().st_size == 0:

@@ -1,14 +1,13 @@
-"""``grammargrasp bench scenes``: seconds to build the design objective's condition scenes, per pad.
+"""grammargrasp bench scenes: seconds to build the design objective's condition scenes, per pad.
 
 A design search builds, for every distinct pad, one scene per condition of the robust objective (four by
 default) on the same part. Two ways are timed in turn, on the same part and the same pads (the first
-``--pads`` designs of the fingertip dataset, fitted as a decoded pad is), ``--repeats`` times each:
+--pads designs of the fingertip dataset, fitted as a decoded pad is), --repeats times each:
 
-- ``each``: every scene compiled on its own and the part voxelized and merged into boxes for each (how
-  ``design`` built them until 2026-12-25);
-- ``shared``: ``RobustObjective.scenes``, as ``design`` builds them now: the part's boxes kept by content
-  (``sim.scene.target_boxes``) and the conditions that change only friction or the environment copying one
-  compiled model (``Scene(model_from=...)``).
+- each: every scene compiled on its own, the part voxelized and merged into boxes for each (how design
+  built them before);
+- shared: as design builds them now, the part's boxes kept by content and the conditions that change only
+  friction or the environment copying one compiled model.
 
 Both must give the same models (friction, masses, geometry; checked on every pad) before a time is reported.
 One process, one thread. The figures: docs/benchmarks.md, "Fingertip design".
@@ -32,7 +31,8 @@ def register_bench(bsub: argparse._SubParsersAction) -> None:
                                                            "`bench design`)")
     p.add_argument("--pads", type=positive_int, default=40, help="pads (default 40)")
     p.add_argument("--repeats", type=positive_int, default=3, help="timings of each way, in turn (default 3)")
-    p.add_argument("--out", type=Path, default=Path("bench_scenes.json"), help="JSON output")
+    p.add_argument("--out", type=Path, default=Path("bench_scenes.json"),
+                   help="JSON output (default bench_scenes.json)")
     p.set_defaults(func=_run)
 
 

@@ -48,7 +48,7 @@ def design_command(args: argparse.Namespace) -> dict:
 
     from .. import weights
     from ..design.files import write_design
-    from ..design.search import DesignConfig, config_dict, design_part
+    from ..design.search import DesignConfig, config_dict, design_part, require_masked
     from ..environment import Environment
     from ..experiments import check_graspable
     from ..output import write_json
@@ -57,6 +57,7 @@ def design_command(args: argparse.Namespace) -> dict:
     torch.set_num_threads(args.threads)
     config = DesignConfig(budget=args.budget, explorer=args.explorer, seed=args.seed, starts=args.starts)
     grammarizer, _ = weights.load(args.weights)
+    require_masked(grammarizer)  # before anything is written
     sample = resolve_target(args.target, args.units, grammarizer.ae1.config.grid_n)
     check_graspable(sample)
     env = Environment.parse(args.environment) if args.environment else Environment.from_vector(sample.environment)

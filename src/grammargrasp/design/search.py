@@ -211,9 +211,7 @@ def design_start(grammarizer, sample: TargetSample, environment: Environment) ->
     from ..experiments import learnt_start, pose_anchor
     from ..sim import GraspEvaluator
 
-    if not getattr(grammarizer, "masked", False):
-        raise InputError("design needs a masked AE3 (a mask token over the fingertip slots): use --weights "
-                         "masked-frozen or train one with `grammargrasp train ae3 --grasps ... --mask`")
+    require_masked(grammarizer)
     _check_grid(grammarizer, sample)
     ref = default_fingertip(START_FINGERTIP)
     with GraspEvaluator(SimTarget.from_sample(sample), ref, environment, backend="serial") as ev:
@@ -221,6 +219,13 @@ def design_start(grammarizer, sample: TargetSample, environment: Environment) ->
     z0 = grammarizer.encode_without_fingertip(sample.voxels[None].astype(np.uint8), sample.physical[None],
                                               environment.vector[None], p0[None])[0]
     return pose_anchor(grammarizer, np.asarray(z0, dtype=np.float64), p0), p0
+
+
+def require_masked(grammarizer) -> None:
+    """A clear error (InputError) for weights with no mask token, which cannot propose a fingertip."""
+    if not getattr(grammarizer, "masked", False):
+        raise InputError("design needs a masked AE3 (a mask token over the fingertip slots): use --weights "
+                         "masked-frozen or train one with `grammargrasp train ae3 --grasps ... --mask`")
 
 
 def _check_grid(grammarizer, sample: TargetSample) -> None:
