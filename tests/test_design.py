@@ -201,6 +201,42 @@ def test_conditions_change_what_they_name(files):
     assert nom.environment == env
 
 
+def test_decays_stopped_once_they_cannot_matter_give_the_objective_of_the_full_episodes(files):
+    """The grasp dataset's held grasps, each scored under the four conditions with the decays stopped early
+    and in full: the same objective, success rate and worst force; a stopped condition's bound lies between
+    its own full force and the worst."""
+    import h5py
+
+    from grammargrasp.fingertips import load_fingertip
+
+    with h5py.File(files["kw"]["grasps"], "r") as h:
+        pair, target, tip = h["pairs/pair"][:], h["pairs/target"][:], h["pairs/fingertip"][:]
+        c_pair, pose, ok = h["candidates/pair"][:], h["candidates/pose"][:], h["candidates/success"][:]
+    scored = stopped = 0
+    for p, t, f in zip(pair, target, tip, strict=True):
+        chosen = np.nonzero((c_pair == p) & ok)[0][:2]
+        if not len(chosen):
+            continue
+        sample = read_target(files["targets"], int(t))
+        objective = RobustObjective(SimTarget.from_sample(sample), Environment.from_vector(sample.environment))
+        pad = fingertip_geometry(load_fingertip(files["fingertips"], int(f)))
+        for i in chosen:
+            early, full = objective.score(pad, pose[i]), objective.score(pad, pose[i], full=True)
+            assert (early.objective, early.success_rate, early.holding_force_N) == (
+                full.objective, full.success_rate, full.holding_force_N)
+            for name, c in early.conditions.items():
+                if c["least_holding_force_N"] is None and c["success"]:
+                    stopped += 1
+                    own = full.conditions[name]["least_holding_force_N"]
+                    assert own <= c["least_holding_force_at_most_N"] <= early.holding_force_N
+                else:
+                    assert c == full.conditions[name]
+            scored += 1
+        if scored >= 12:
+            break
+    assert scored >= 12 and stopped > 0
+
+
 # --- design, its files and the reload ---------------------------------------------------------------------
 
 
@@ -276,7 +312,9 @@ def test_written_stl_is_watertight_and_reloads_to_the_same_outcome(designed):
     pose = ",".join(repr(float(v)) for v in designed["result"].best.pose)
     assert pose in rec["reload"]
     again = grasp(f"{designed['sample'].source}", str(out / "design.stl"), pose)
-    nominal = designed["result"].best.score.conditions["nominal"]
+    conditions = designed["result"].best.score.conditions  # the best is reported from full episodes
+    assert all(c["least_holding_force_N"] is not None for c in conditions.values() if c["success"])
+    nominal = conditions["nominal"]
     assert again["success"] == nominal["success"]
     assert again["least_holding_force_N"] == nominal["least_holding_force_N"]
     assert again["quality"] == nominal["quality"]

@@ -22,6 +22,7 @@ from grammargrasp.sim import (
     evaluate,
     run_episode,
 )
+from grammargrasp.sim.episode import Episode, decay_to_largest
 from grammargrasp.sim.scene import combined_friction
 from grammargrasp.targets import PHYS_COM, PHYS_MASS, PHYS_MOMENTS
 
@@ -167,8 +168,54 @@ def test_injected_nan_is_an_unstable_outcome_not_an_exception(block_scene):
 
     o = run_episode(block_scene, CENTRED, recorder=poison)
     assert o.unstable and not o.success and o.quality == 0.0 and o.failure_reason == "unstable"
+    assert o.lifted_height_m == 0.0  # unstable in the lift: no lift recorded (grasp_summary counts on it)
     assert_finite(o)
     assert run_episode(block_scene, CENTRED).success  # the next reset recovers
+
+
+def test_decays_side_by_side_stop_once_they_cannot_matter_and_find_the_largest_force():
+    """Three blocks of different friction, each held: decaying side by side finds the largest least holding
+    force the full episodes give, and stops the others early at bounds between their own force and it."""
+    scenes = [Scene(SimTarget(box_mesh(0.05), friction=mu), FLAT) for mu in (0.8, 0.3, 0.5)]
+    full = [run_episode(sc, CENTRED) for sc in scenes]
+    assert all(o.success for o in full)
+    forces = [o.least_holding_force_N for o in full]
+    episodes = [Episode(sc, CENTRED) for sc in scenes]
+    assert all(e.hold() for e in episodes)
+    largest, stopped = decay_to_largest(episodes)
+    assert largest == max(forces) and forces.index(largest) == 1  # the least friction needs the most force
+    assert set(stopped) == {0, 2}
+    for i, bound in stopped.items():
+        assert forces[i] <= bound <= largest
+        assert episodes[i].outcome().least_holding_force_N is None and episodes[i].outcome().success
+        assert episodes[i].stepper.steps < full[i].n_steps
+    own, whole = episodes[1].outcome().to_dict(), full[1].to_dict()
+    for key in ("n_steps", "sim_time_s", "wall_time_s"):  # it stops once its own force is known
+        own.pop(key), whole.pop(key)
+    assert own == whole and episodes[1].stepper.steps < full[1].n_steps
+    with pytest.raises(ValueError, match="held episodes"):
+        decay_to_largest([Episode(scenes[0], [0.0, 0.0, 0.2, *TOP_DOWN])])  # never held: no decay
+    twice = [Episode(scenes[0], CENTRED) for _ in range(2)]
+    assert all(e.hold() for e in twice)
+    with pytest.raises(ValueError, match="its own scene"):
+        decay_to_largest(twice)
+
+
+def test_an_instability_in_a_side_by_side_decay_makes_the_grip_force_the_largest(block_scene):
+    count = [0]
+
+    def poison(phase: str, scene: Scene) -> None:
+        count[0] += phase == "ramp"
+        if count[0] == 30:
+            scene.data.qvel[:] = np.nan
+
+    other = Scene(SimTarget(box_mesh(0.05), friction=0.3), FLAT)
+    episodes = [Episode(block_scene, CENTRED, recorder=poison), Episode(other, CENTRED)]
+    assert all(e.hold() for e in episodes)
+    largest, stopped = decay_to_largest(episodes)
+    assert largest == EpisodeConfig().grip_force and list(stopped) == [1]
+    assert episodes[0].outcome().failure_reason == "unstable" and episodes[1].outcome().success
+    assert episodes[0].outcome().lifted_height_m > 0.09  # unstable in the decay: the lift is recorded
 
 
 def test_repeated_runs_and_backends_give_identical_outcomes():

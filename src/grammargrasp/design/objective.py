@@ -14,6 +14,13 @@ holding force over the conditions, a condition that failed counting as the full 
 ``force_score`` maps it onto [0, 1] on the quality's log scale (1 at the simulator's force floor, 0
 at the full grip force). ``FORCE_WEIGHT`` is below 1 / (number of conditions): holding one more
 condition always outweighs any saving in force.
+
+Only the worst force enters the objective, so :meth:`RobustObjective.score` runs every condition to its
+success judgement and then decays the held ones side by side (``sim.episode.decay_to_largest``): a decay
+stops once its force can no longer be the worst, and none runs once a condition has failed. The objective
+is the one the full episodes give; such a condition's entry has ``least_holding_force_N`` null and
+``least_holding_force_at_most_N`` its bound (``full=True`` runs every episode in full; the search scores
+its best candidate so before it reports it).
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ import numpy as np
 
 from ..environment import Environment
 from ..sim import DEFAULT_CONFIG, EpisodeConfig, FingertipGeometry, GraspOutcome, Scene, SimTarget, run_episode
+from ..sim.episode import Episode, decay_to_largest
 
 Condition = Callable[[SimTarget, FingertipGeometry, Environment], tuple[SimTarget, FingertipGeometry, Environment]]
 
@@ -56,7 +64,9 @@ class RobustScore:
     force_score: float
     """holding_force_N on the quality's log scale: 1 at the force floor, 0 at the grip force."""
     conditions: dict[str, dict]
-    """Per condition: success, least_holding_force_N, failure_reason, quality."""
+    """Per condition: success, least_holding_force_N, failure_reason, quality; for a condition whose decay
+    stopped once it could not be the worst, least_holding_force_N and quality are None and
+    least_holding_force_at_most_N gives its bound (module docstring)."""
 
     def to_dict(self) -> dict:
         return {"objective": self.objective, "success_rate": self.success_rate,
@@ -64,16 +74,27 @@ class RobustScore:
                 "conditions": self.conditions}
 
 
-def robust_score(outcomes: dict[str, GraspOutcome], config: EpisodeConfig = DEFAULT_CONFIG) -> RobustScore:
-    """The score of one candidate from its outcome under each condition (module docstring)."""
-    forces = [o.least_holding_force_N if o.success and o.least_holding_force_N is not None else config.grip_force
-              for o in outcomes.values()]
+def robust_score(outcomes: dict[str, GraspOutcome], config: EpisodeConfig = DEFAULT_CONFIG,
+                 bounds: dict[str, float] | None = None) -> RobustScore:
+    """The score of one candidate from its outcome under each condition (module docstring). ``bounds``: the
+    conditions held whose decay stopped early, each with the largest least holding force it could still
+    have given (at most the worst of the others, so the worst is theirs)."""
+    bounds = bounds or {}
+    forces = [bounds[k] if k in bounds else
+              o.least_holding_force_N if o.success and o.least_holding_force_N is not None else config.grip_force
+              for k, o in outcomes.items()]
     rate = float(np.mean([o.success for o in outcomes.values()]))
     worst = float(max(forces))
     span = math.log(config.grip_force / config.force_floor)
     force = min(max(math.log(config.grip_force / max(worst, config.force_floor)) / span, 0.0), 1.0)
-    per = {k: {"success": bool(o.success), "least_holding_force_N": o.least_holding_force_N,
-               "failure_reason": o.failure_reason, "quality": float(o.quality)} for k, o in outcomes.items()}
+    per = {}
+    for k, o in outcomes.items():
+        if k in bounds:
+            per[k] = {"success": True, "least_holding_force_N": None, "least_holding_force_at_most_N": bounds[k],
+                      "failure_reason": "", "quality": None}
+        else:
+            per[k] = {"success": bool(o.success), "least_holding_force_N": o.least_holding_force_N,
+                      "failure_reason": o.failure_reason, "quality": float(o.quality)}
     return RobustScore(rate + FORCE_WEIGHT * force, rate, worst, force, per)
 
 
@@ -110,9 +131,20 @@ class RobustObjective:
         self._scenes[key] = (pad, scenes)
         return scenes
 
-    def score(self, pad: FingertipGeometry, pose: np.ndarray) -> RobustScore:
-        """One candidate: the pad at ``pose`` (7,), an episode under every condition."""
+    def score(self, pad: FingertipGeometry, pose: np.ndarray, full: bool = False) -> RobustScore:
+        """One candidate: the pad at ``pose`` (7,), an episode under every condition, its decay stopped once
+        it cannot matter (module docstring) unless ``full``."""
         scenes = self.scenes(pad)
-        outcomes = {name: run_episode(scene, np.asarray(pose, dtype=np.float64)) for name, scene in scenes.items()}
-        self.episodes += len(outcomes)
-        return robust_score(outcomes, self.config)
+        pose = np.asarray(pose, dtype=np.float64)
+        self.episodes += len(scenes)
+        if full:
+            return robust_score({name: run_episode(scene, pose) for name, scene in scenes.items()}, self.config)
+        episodes = {name: Episode(scene, pose) for name, scene in scenes.items()}
+        held = [name for name, e in episodes.items() if e.hold()]  # every condition: the success rate needs each
+        bounds: dict[str, float] = {}
+        if len(held) == len(episodes):
+            _, stopped = decay_to_largest([episodes[name] for name in held])
+            bounds = {held[i]: b for i, b in stopped.items()}
+        else:  # a failure already makes the worst force the grip force: no decay can matter
+            bounds = {name: episodes[name].holding_force_bound() for name in held}
+        return robust_score({name: e.outcome() for name, e in episodes.items()}, self.config, bounds)

@@ -35,6 +35,7 @@ by default, the setting its comparison measured.
 from __future__ import annotations
 
 import json
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -51,6 +52,8 @@ from ..sim import DEFAULT_CONFIG, SimTarget
 from ..sim.hand import FingertipGeometry, fingertip_from_voxels
 from .geometry import fit_to_mount
 from .objective import CONDITIONS, RobustObjective, RobustScore
+
+log = logging.getLogger(__name__)
 
 START_FINGERTIP = "flat"
 """The reference pad whose learnt start gives the pose the masked AE3 proposes a fingertip for."""
@@ -147,13 +150,14 @@ def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None,
     starts = mean[None] if starts is None else np.asarray(starts, dtype=np.float64)
     rng = np.random.default_rng(np.random.SeedSequence(config.seed))
     best = first = None
+    best_pad: FingertipGeometry | None = None
     objectives: list[float] = []
     lines: list[str] = []
     bar = tqdm(total=config.budget, desc=desc, unit="cand", disable=not progress, leave=False)
     batch = 0
 
     def run(params: np.ndarray) -> list[float]:
-        nonlocal best, first
+        nonlocal best, first, best_pad
         scores = []
         for pad, pose, occ in propose(params):
             s = NO_PAD if pad is None else objective.score(pad, pose)
@@ -161,7 +165,7 @@ def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None,
             objectives.append(s.objective)
             scores.append(s.objective)
             if best is None or s.objective > best.score.objective:
-                best = c
+                best, best_pad = c, pad
             first = first or c
             lines.append(json.dumps({"candidate": c.index, "batch": batch, "pose": [float(v) for v in pose],
                                      "pad_cells": None if occ is None else int(occ.sum()), **s.to_dict()}))
@@ -189,7 +193,22 @@ def _search(propose: Callable[[np.ndarray], list[tuple[FingertipGeometry | None,
     if log_path is not None:
         write_text(log_path, "\n".join(lines) + "\n")
     assert best is not None and first is not None
+    if best_pad is not None:  # the best's figures under every condition in full (the search needed its worst)
+        best = Candidate(best.index, best.pose, best.occupancy, _in_full(objective, best_pad, best))
     return best, first, len(objectives), objectives, chosen
+
+
+def _in_full(objective: RobustObjective, pad: FingertipGeometry, best: Candidate) -> RobustScore:
+    """``best``'s score with every episode run in full, not counted among the search's episodes. Equal to the
+    search's but for per-condition figures, unless a stopped decay would have gone unstable (a warning)."""
+    episodes = objective.episodes
+    full = objective.score(pad, best.pose, full=True)
+    objective.episodes = episodes
+    if full.objective != best.score.objective:
+        log.warning("candidate %d: objective %.6g in full against %.6g with the decays stopped early (an "
+                    "instability in a stopped decay); reporting the full one", best.index, full.objective,
+                    best.score.objective)
+    return full
 
 
 def _pads(friction: float) -> Callable[[np.ndarray], FingertipGeometry | None]:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 
 import mujoco
 import numpy as np
@@ -104,9 +104,10 @@ class _Stepper:
         if pen > self.cfg.max_penetration:
             raise _Unstable(f"hand-part penetration {pen * 1e3:.1f} mm (tunnelling)")
 
-    def run(self, phase: str, n: int, force: float | np.ndarray, path: np.ndarray | None = None,
-            log_qpos: np.ndarray | None = None, stop: Callable[[int], bool] | None = None) -> int:
-        """Advance ``n`` steps; ``path`` (n, 3) mocap positions, ``force`` scalar or (n,) per pad."""
+    def chunks(self, phase: str, n: int, force: float | np.ndarray, path: np.ndarray | None = None,
+               log_qpos: np.ndarray | None = None) -> Iterator[int]:
+        """Advance ``n`` steps, yielding the steps done after each stability check (every ``check_every``
+        steps and after the last); ``path`` (n, 3) mocap positions, ``force`` scalar or (n,) per pad."""
         m, d, every, rec = self.m, self.d, self.cfg.check_every, self.recorder
         mocap, ctrl, qpos = d.mocap_pos[0], d.ctrl, d.qpos
         step = mujoco.mj_step
@@ -119,9 +120,8 @@ class _Stepper:
                 done += chunk
                 self.steps += chunk
                 self.check()
-                if stop is not None and stop(done - 1):
-                    break
-            return done
+                yield done
+            return
         varying = np.ndim(force) > 0
         forces = np.broadcast_to(np.asarray(force, dtype=np.float64), (n,)).tolist()
         ctrl[:] = forces[0]
@@ -138,36 +138,141 @@ class _Stepper:
             if (k + 1) % every == 0 or k == n - 1:
                 self.steps += (k % every) + 1
                 self.check()
-                if stop is not None and stop(k):
-                    return k + 1
-        return n
+                yield k + 1
+
+    def run(self, phase: str, n: int, force: float | np.ndarray, path: np.ndarray | None = None,
+            log_qpos: np.ndarray | None = None, stop: Callable[[int], bool] | None = None) -> int:
+        """Advance ``n`` steps (:meth:`chunks`), or fewer if ``stop(index of the last step)`` is true at a check."""
+        done = 0
+        for done in self.chunks(phase, n, force, path, log_qpos):
+            if stop is not None and stop(done - 1):
+                break
+        return done
+
+
+class Episode:
+    """One grasp episode in two parts: :meth:`hold` runs it to the success judgement (the end of the hold),
+    then :meth:`decay` advances the grip decay a check (``check_every`` steps) at a time, so that several
+    held episodes can decay side by side and one whose force can no longer matter can stop
+    (:func:`decay_to_largest`). :func:`run_episode` runs both parts in full: the same steps either way."""
+
+    def __init__(self, scene: Scene, pose: object, environment: Environment | None = None,
+                 rng: np.random.Generator | None = None, recorder: Recorder | None = None) -> None:
+        cfg = scene.config
+        p = validate_pose(pose, cfg.workspace, cfg.quat_tolerance)
+        if environment is not None and environment != scene.environment:
+            scene.apply_environment(environment)
+        if cfg.pose_noise > 0:
+            if rng is None:
+                raise InputError("EpisodeConfig.pose_noise > 0 needs a numpy Generator (rng)")
+            p[:3] += rng.normal(0.0, cfg.pose_noise, 3)
+        self.scene, self.pose = scene, p
+        self.t0 = time.perf_counter()
+        self.stepper = _Stepper(scene, recorder)
+        self.result: dict = dict(success=False, lifted_height_m=0.0, slip_mm=0.0, rotation_deg=0.0,
+                                 least_holding_force_N=None, failure_reason="", unstable=False)
+        self.ramp: _Ramp | None = None
+
+    def _guarded(self, part: Callable[[], None]) -> None:
+        try:
+            part()
+        except _Unstable as exc:
+            log.debug("episode unstable at step %d: %s", self.stepper.steps, exc)
+            self.result["unstable"] = True
+        except mujoco.FatalError as exc:  # defensive: a MuJoCo error must not crash a batch
+            log.warning("MuJoCo error during an episode: %s", exc)
+            self.result["unstable"] = True
+        if self.result["unstable"]:
+            self.ramp = None
+
+    def hold(self) -> bool:
+        """Approach, close, lift, shake and hold; True if the part was held (the grip decay comes next)."""
+        def to_hold() -> None:
+            _episode(self.scene, self.pose, self.stepper, self.result)
+            if self.result["success"]:
+                self.ramp = _Ramp(self.scene, self.stepper)
+
+        self._guarded(to_hold)
+        return self.ramp is not None
+
+    def decay(self) -> bool:
+        """Advance the grip decay by one check; False once it has ended (the part slid ``slip_stop``, the
+        force reached its floor, or the physics went unstable, which makes the episode a failure)."""
+        ramp = self.ramp
+        if ramp is None or ramp.ended:
+            return False
+        self._guarded(ramp.advance)
+        return self.ramp is not None and not self.ramp.ended
+
+    @property
+    def unstable(self) -> bool:
+        return bool(self.result["unstable"])
+
+    def holding_force(self) -> float | None:
+        """The least holding force once it is known (the slide has begun, or the decay has ended), else None."""
+        return None if self.ramp is None else self.ramp.value()
+
+    def holding_force_bound(self) -> float:
+        """The largest least holding force this episode's decay can still give (:meth:`_Ramp.bound`)."""
+        if self.ramp is None:
+            raise ValueError("no grip decay: the part was not held")
+        return self.ramp.bound()
+
+    def outcome(self) -> GraspOutcome:
+        """The outcome so far: after a decay stopped early, success as judged at the hold with no least
+        holding force (``least_holding_force_N`` None)."""
+        if self.ramp is not None:
+            self.result["least_holding_force_N"] = self.ramp.value()
+        cfg = self.scene.config
+        return make_outcome(cfg, peak_penetration_mm=self.stepper.peak_pen * 1e3, n_steps=self.stepper.steps,
+                            wall_time_s=time.perf_counter() - self.t0, **self.result)
 
 
 def run_episode(scene: Scene, pose: object, environment: Environment | None = None,
                 rng: np.random.Generator | None = None, recorder: Recorder | None = None) -> GraspOutcome:
     """Execute one grasp at ``pose`` (TCP in the target frame) and score it. Never raises on physics."""
-    cfg = scene.config
-    p = validate_pose(pose, cfg.workspace, cfg.quat_tolerance)
-    if environment is not None and environment != scene.environment:
-        scene.apply_environment(environment)
-    if cfg.pose_noise > 0:
-        if rng is None:
-            raise InputError("EpisodeConfig.pose_noise > 0 needs a numpy Generator (rng)")
-        p[:3] += rng.normal(0.0, cfg.pose_noise, 3)
-    t0 = time.perf_counter()
-    stepper = _Stepper(scene, recorder)
-    result: dict = dict(success=False, lifted_height_m=0.0, slip_mm=0.0, rotation_deg=0.0,
-                        least_holding_force_N=None, failure_reason="", unstable=False)
-    try:
-        _episode(scene, p, stepper, result)
-    except _Unstable as exc:
-        log.debug("episode unstable at step %d: %s", stepper.steps, exc)
-        result["unstable"] = True
-    except mujoco.FatalError as exc:  # defensive: a MuJoCo error must not crash a batch
-        log.warning("MuJoCo error during an episode: %s", exc)
-        result["unstable"] = True
-    return make_outcome(cfg, peak_penetration_mm=stepper.peak_pen * 1e3, n_steps=stepper.steps,
-                        wall_time_s=time.perf_counter() - t0, **result)
+    episode = Episode(scene, pose, environment, rng, recorder)
+    if episode.hold():
+        while episode.decay():
+            pass
+    return episode.outcome()
+
+
+def decay_to_largest(episodes: Sequence[Episode]) -> tuple[float, dict[int, float]]:
+    """Decay held episodes side by side, a check at a time, until the largest of their least holding
+    forces is known; -> (that force, {index: bound} for the episodes stopped before their own was known).
+
+    The decays share one force schedule, so the first part to slide sets the largest force; an episode
+    whose :meth:`Episode.holding_force_bound` is at most the largest force known so far stops there, as
+    does one whose own force is known (its slide has begun). An episode that goes unstable is a failure,
+    and the largest force is then the grip force (every other decay stops). Each episode takes exactly
+    the steps it would in :func:`run_episode` until it stops; the one thing a stopped decay cannot show
+    is a later instability (which in a full episode would turn the hold into a failure): none was seen in
+    the 21,947 full decays of the grasp dataset (docs/design.md, "Decays that stop once they cannot matter")."""
+    for e in episodes:
+        if e.ramp is None:
+            raise ValueError("decay_to_largest takes held episodes (Episode.hold() was True)")
+    if len({id(e.scene) for e in episodes}) < len(episodes):
+        raise ValueError("decay_to_largest: each episode needs its own scene (one MuJoCo state each)")
+    grip = episodes[0].scene.config.grip_force if episodes else 0.0
+    active = dict(enumerate(episodes))
+    largest = -math.inf
+    stopped: dict[int, float] = {}
+    while active:
+        for e in active.values():
+            e.decay()
+        for i, e in list(active.items()):
+            if e.unstable:
+                largest = grip
+                del active[i]
+            elif (f := e.holding_force()) is not None:
+                largest = max(largest, f)
+                del active[i]
+        for i, e in list(active.items()):
+            if (bound := e.holding_force_bound()) <= largest:
+                stopped[i] = bound
+                del active[i]
+    return largest, stopped
 
 
 def start_collides(scene: Scene, pose: np.ndarray) -> bool:
@@ -230,35 +335,70 @@ def _episode(scene: Scene, p: np.ndarray, st: _Stepper, out: dict) -> None:
     if rise() < cfg.lifted_fraction * cfg.lift_height:
         out["failure_reason"] = oc.NOT_LIFTED
         return
-    out["success"] = True
-    out["least_holding_force_N"] = _holding_force(scene, st)
+    out["success"] = True  # the grip decay (_Ramp) measures the least holding force
 
 
-def _holding_force(scene: Scene, st: _Stepper) -> float:
-    """Decay the grip exponentially; the force at which the part started to move in the hand."""
-    cfg, d = scene.config, scene.data
-    n = cfg.steps(cfg.ramp_time)
-    forces = cfg.grip_force * (cfg.force_floor / cfg.grip_force) ** (np.arange(n) / (n - 1))
-    qlog = np.empty((n, scene.model.nq))
-    hq, pq = scene.hand_qadr, scene.part_qadr
-    ref = _relative(d.qpos[hq : hq + 7], d.qpos[pq : pq + 7])[0]
+class _Ramp:
+    """The grip decay of a held episode: exponential from the grip force to the force floor over
+    ``ramp_time``, stopped once the part has slid ``slip_stop``; its value, the least holding force, is the
+    force at which the part started to move in the hand (speed above ``slip_speed``), walked back to where
+    its speed was still below a tenth of that."""
 
-    def slid(k: int) -> bool:  # from the last forward pass (one step behind qlog[k]): fine for a stop
-        hand, part = d.xpos[scene.hand_body], d.xpos[scene.part_body]
-        rel = d.xmat[scene.hand_body].reshape(3, 3).T @ (part - hand)
-        return float(np.linalg.norm(rel - ref)) > cfg.slip_stop
+    W = 5
+    """Steps over which the speed in the hand is taken."""
 
-    done = st.run("ramp", n, forces, None, qlog, slid)
-    dist = np.linalg.norm(_in_hand(qlog[:done], hq, pq) - ref, axis=1)
-    w = 5
-    speed = (dist[w:] - dist[:-w]) / (w * cfg.timestep)
-    moving = np.nonzero(speed > cfg.slip_speed)[0]
-    if len(moving) == 0:
-        return float(forces[done - 1])
-    k = int(moving[0])  # back to where the slide began: speed still below a tenth of the threshold
-    while k > 0 and speed[k - 1] > 0.1 * cfg.slip_speed:
-        k -= 1
-    return float(forces[k])
+    def __init__(self, scene: Scene, st: _Stepper) -> None:
+        cfg, d = scene.config, scene.data
+        self.scene, self.cfg = scene, cfg
+        self.n = n = cfg.steps(cfg.ramp_time)
+        self.forces = cfg.grip_force * (cfg.force_floor / cfg.grip_force) ** (np.arange(n) / (n - 1))
+        self.qlog = np.empty((n, scene.model.nq))
+        self.hq, self.pq = scene.hand_qadr, scene.part_qadr
+        self.ref = _relative(d.qpos[self.hq : self.hq + 7], d.qpos[self.pq : self.pq + 7])[0]
+        self._chunks = st.chunks("ramp", n, self.forces, None, self.qlog)
+        self.done = 0
+        self.ended = False
+        self._dist = np.empty(n)  # distance slid in the hand, row by row (filled up to _known)
+        self._known = 0
+
+    def _slid(self) -> bool:  # from the last forward pass (one step behind qlog[done - 1]): fine for a stop
+        sc, d = self.scene, self.scene.data
+        hand, part = d.xpos[sc.hand_body], d.xpos[sc.part_body]
+        rel = d.xmat[sc.hand_body].reshape(3, 3).T @ (part - hand)
+        return float(np.linalg.norm(rel - self.ref)) > self.cfg.slip_stop
+
+    def advance(self) -> None:
+        """One check's worth of steps; ``ended`` once the part slid ``slip_stop`` or the schedule ran out."""
+        self.done = next(self._chunks)
+        if self.done == self.n or self._slid():
+            self.ended = True
+
+    def _speed(self) -> np.ndarray:
+        a, b = self._known, self.done  # rows are logged once: their distances too (row by row, the same values)
+        self._dist[a:b] = np.linalg.norm(_in_hand(self.qlog[a:b], self.hq, self.pq) - self.ref, axis=1)
+        self._known = b
+        dist = self._dist[:b]
+        return (dist[self.W :] - dist[: -self.W]) / (self.W * self.cfg.timestep)
+
+    def value(self) -> float | None:
+        """The least holding force once known (the slide has begun, or the decay ended), else None."""
+        speed = self._speed()
+        moving = np.nonzero(speed > self.cfg.slip_speed)[0]
+        if len(moving) == 0:
+            return float(self.forces[self.done - 1]) if self.ended else None
+        k = int(moving[0])  # back to where the slide began: speed still below a tenth of the threshold
+        while k > 0 and speed[k - 1] > 0.1 * self.cfg.slip_speed:
+            k -= 1
+        return float(self.forces[k])
+
+    def bound(self) -> float:
+        """The largest value this decay can still give: its value once known; else the force one step after
+        the last quiet step seen (speed at most a tenth of the threshold), since a slide seen later is
+        walked back no further than that and the forces only fall; the grip force before any quiet step."""
+        if (v := self.value()) is not None:
+            return v
+        quiet = np.nonzero(self._speed() <= 0.1 * self.cfg.slip_speed)[0]
+        return float(self.forces[0] if len(quiet) == 0 else self.forces[int(quiet[-1]) + 1])
 
 
 def _in_hand(rows: np.ndarray, hq: int, pq: int) -> np.ndarray:
