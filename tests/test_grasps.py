@@ -119,6 +119,9 @@ def test_grasp_dataset_keeps_the_split_replays_and_is_the_same_for_any_worker_co
     s = grasp_summary(a)
     assert s["episodes"] == 48 and s["all"]["candidates"] == 48 and set(s["by_sampler"]) == {
         "antipodal", "top_down", "random"}
+    u = s["unstable"]
+    assert u["held_through_the_hold"] == int(success.sum()) + u["in_the_grip_decay"]
+    assert 0 <= u["in_the_grip_decay"] <= u["episodes"]
 
 
 def test_pairs_the_hand_cannot_take_are_recorded_not_dropped(data, tmp_path):

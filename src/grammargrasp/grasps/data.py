@@ -176,7 +176,7 @@ def grasp_summary(path: str | Path) -> dict:
     with open_dataset(path, "grasps", ("pairs/pair", "candidates/success")) as f:
         cfg = json.loads(f.attrs["config"])
         pr = {k: f[f"pairs/{k}"][:] for k in ("split", "class_id", "family", "graspable")}
-        c = {k: f[f"candidates/{k}"][:] for k in ("pair", "success", "sampler")}
+        c = {k: f[f"candidates/{k}"][:] for k in ("pair", "success", "sampler", "unstable", "lifted_height_m")}
     row = c["pair"]  # pairs are stored in order 0..P-1, so a pair's index is its row
     succ = c["success"].astype(float)
 
@@ -186,6 +186,9 @@ def grasp_summary(path: str | Path) -> dict:
                 float("nan"), "pairs_with_a_success": pairs_with, "pairs": len(np.unique(c["pair"][mask]))}
 
     everything = np.ones(len(succ), dtype=bool)
+    # an episode records its lift only once held through the hold, so one unstable with a lift recorded went
+    # unstable in the grip decay (what design's decays stopped early cannot see; docs/design.md)
+    decay = int((c["unstable"] & (c["lifted_height_m"] != 0)).sum())
     return {
         "pairs": len(pr["split"]), "candidates_per_pair": cfg["candidates"], "episodes": len(succ),
         "ungraspable_pairs": int((~pr["graspable"]).sum()), "all": rate(everything),
@@ -193,4 +196,6 @@ def grasp_summary(path: str | Path) -> dict:
         "by_sampler": {s: rate(c["sampler"] == i) for i, s in enumerate(SAMPLERS)},
         "by_class": {n: rate(pr["class_id"][row] == i) for i, n in enumerate(CLASS_NAMES)},
         "by_family": {n: rate(pr["family"][row] == i) for i, n in enumerate(FAMILY_NAMES)},
+        "unstable": {"episodes": int(c["unstable"].sum()), "held_through_the_hold": int(c["success"].sum()) + decay,
+                     "in_the_grip_decay": decay},
     }
