@@ -1693,6 +1693,14 @@ def test_the_frozen_token_test_run_comes_from_its_records_and_meets_the_goals_it
     assert f"on 32 of the 48 parts (median ratio {np.median(dz / fz):.2f})" in doc and int((dz < fz).sum()) == 32
     t = [json.loads(line)["design_s"] for line in (run / "timings.jsonl").read_text().splitlines()]
     assert f"**{np.mean(t):.0f} s per part on average ({min(t):.0f}-{max(t):.0f} s)**" in doc
+    # the rerun with the decays stopped early: the same parts, its times as the doc gives them
+    rows = [json.loads(line) for line in (run / "timings-decays-stopped.jsonl").read_text().splitlines()]
+    assert sorted(r["sample"] for r in rows) == sorted(r["sample"] for r in records)
+    t2 = [r["design_s"] for r in rows]
+    assert max(t2) < 120 and f"**{np.mean(t2):.1f} s per part on average ({min(t2):.1f}-{max(t2):.1f} s)**" in doc
+    core = [sum(sum(v for k, v in r.items() if k.endswith("_s")) for r in rs) / 60 for rs in (
+        rows, [json.loads(line) for line in (run / "timings.jsonl").read_text().splitlines()])]
+    assert f"the whole run {core[0]:.1f} min of core time against {core[1]:.1f}" in doc
     proc = run_cli("design-compare", "--versus", str(masked / "records.jsonl"), str(run / "records.jsonl"),
                    "--out", str(tmp_path / "v"))
     assert proc.returncode == 0, proc.stderr
@@ -1708,14 +1716,17 @@ def test_the_frozen_token_test_run_comes_from_its_records_and_meets_the_goals_it
 
 def test_the_design_benchmark_table_comes_from_the_committed_jsons():
     """docs/benchmarks.md, "Fingertip design": each row from its `bench design` JSON; the default row is at
-    `design`'s own defaults and weights; the goal is stated as the JSONs give it (the masked rows under the
-    issue's 2 minutes a part, the default's slowest part over it), the six runs of the slowest part and the
-    scenes' speed-up from theirs."""
+    `design`'s own defaults and weights; the goal is stated as the JSONs give it (every row but the full
+    decays' under the issue's 2 minutes a part), the six runs of the slowest part, the ten runs before and after
+    the decays were stopped early, and the scenes' speed-up from theirs."""
+    import numpy as np
+
     from grammargrasp.registry import DESIGN_BUDGET, DESIGN_START, DESIGN_WEIGHTS
 
     doc = (ROOT / "docs" / "benchmarks.md").read_text()
     data = ROOT / "docs" / "data"
     rows = {"bench_design.json": f"320 candidates, both starts, `{DESIGN_WEIGHTS}` (default)",
+            "bench_design-full-decays.json": f"320 candidates, both starts, `{DESIGN_WEIGHTS}`, full decays",
             "bench_design-masked.json": "320 candidates, both starts, `masked`",
             "bench_design-budget40.json": "40 candidates, proposal (earlier default)"}
     for name, label in rows.items():
@@ -1725,13 +1736,14 @@ def test_the_design_benchmark_table_comes_from_the_committed_jsons():
                f"{r['episodes_per_s']:.1f} |")
         assert row in doc, row
         assert r["mean_seconds_per_part"] < r["goal_seconds_per_part"] == 120
-        assert (r["max_seconds_per_part"] < 120) == (name != "bench_design.json")
+        assert (r["max_seconds_per_part"] < 120) == (name != "bench_design-full-decays.json")
     new = json.loads((data / "bench_design.json").read_text())
     assert (new["budget"], new["starts"]) == (DESIGN_BUDGET, DESIGN_START)
     assert f"--weights {DESIGN_WEIGHTS} " in new["command"]
     assert f"--budget {DESIGN_BUDGET} --starts {DESIGN_START}" in new["command"]
-    assert "met on average, missed on the slowest\npart." in doc
-    after = [new["seconds_per_part"][0]]
+    full = json.loads((data / "bench_design-full-decays.json").read_text())
+    assert full["command"] == new["command"]
+    after = [full["seconds_per_part"][0]]
     for k in range(1, 7):
         (path,) = (data / "bench-design-144").glob(f"{k}-*.json")
         r = json.loads(path.read_text())
@@ -1741,6 +1753,24 @@ def test_the_design_benchmark_table_comes_from_the_committed_jsons():
         if code == "after" and weights == "masked-frozen":
             after.append(r["seconds_per_part"][0])
     assert len(after) == 4 and f"the part took {min(after):.1f}-{max(after):.1f} s" in doc
+    # the decays stopped early: every run of the table, the o_ring part's ranges and medians, the goal as they say
+    part = {"full": [], "stopped": []}
+    for k in range(1, 11):
+        (path,) = [data / "bench_design.json"] if k == 9 else (data / "bench-design-decays").glob(f"{k}-*.json")
+        r = json.loads(path.read_text())
+        way = "full" if path.stem.endswith("full") else "stopped"
+        assert r["command"].startswith(new["command"].split(" --parts")[0]) and r["samples"][0] == 144
+        times = ", ".join(f"{t:.1f}" for t in r["seconds_per_part"])
+        assert f"| {k} | {way} | {times} | {r['mean_seconds_per_part']:.1f} | {r['episodes_per_s']:.1f} |" in doc
+        part[way].append(r["seconds_per_part"][0])
+    flat = " ".join(doc.split())
+    for way, times in part.items():
+        assert f"{way} {min(times):.1f}-{max(times):.1f} s (median {np.median(times):.1f})" in flat
+    cut = 1 - np.median(part["stopped"]) / np.median(part["full"])
+    assert f"{100 * cut:.0f} % less at the median" in flat and max(part["stopped"]) < 120 < 140 < max(after)
+    stopped = f"{min(part['stopped']):.1f}-{max(part['stopped']):.1f} s"
+    assert (f"met in every run since the decays stop early, the slowest part at {stopped}; before that the slowest "
+            f"part took {min(after):.1f}-{max(after):.1f} s") in flat
     sc = json.loads((data / "bench_scenes.json").read_text())
     assert f"**{sc['speedup']:.2f}x faster.**" in doc and sc["speedup"] > 1
     for way in ("each", "shared"):
@@ -1858,3 +1888,27 @@ def test_the_48_part_validation_pairing_of_masked_and_token_comes_from_its_recor
     bad = run_cli("design-compare", "--versus", str(runs["masked"] / "records.jsonl"),
                   str(data / "design-compare-test-equal-both48" / "records.jsonl"), "--out", str(tmp_path / "x"))
     assert bad.returncode == 2 and "different splits" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_decays_stopped_early_left_the_validation_records_as_they_were():
+    """docs/design.md, "Decays that stop once they cannot matter": the 6-part validation comparison run with
+    the decays stopped early has, part by part, the records of the 48-part run made before that change (same
+    parts, settings and seed; the weights then went by their folder's name, the same tensors)."""
+    from grammargrasp.design.compare import read_records
+
+    data = ROOT / "docs" / "data"
+    new = read_records(data / "design-compare-val6-decays" / "records.jsonl")
+    old = {r["sample"]: r for r in read_records(data / "design-compare-val-mask-from" / "token48" / "records.jsonl")}
+    assert len(new) == 6 and [r["sample"] for r in new] == list(old)[:6]
+    for r in new:
+        before = old[r["sample"]]
+        assert r["settings"] == {**before["settings"], "weights": "masked-frozen"}
+        assert {k: v for k, v in r.items() if k != "settings"} == {k: v for k, v in before.items() if k != "settings"}
+    doc = " ".join((ROOT / "docs" / "design.md").read_text().split())
+    assert "`design-compare --split val --parts 6 --design-budget 320 --starts both`" in doc
+    summary = json.loads((data / "grasps1500_summary.json").read_text())
+    u = summary["unstable"]
+    assert u["in_the_grip_decay"] == 0 and f"0 of the {u['held_through_the_hold']:,} grasps held" in doc
+    grasps = " ".join((ROOT / "docs" / "grasps.md").read_text().split())
+    assert (f"{u['episodes']} episodes unstable, none of them in the grip decay, of the "
+            f"{u['held_through_the_hold']:,} held through the hold") in grasps
